@@ -2,6 +2,6 @@
 
 import sys
 
-from .cli import main
+from fsf_opt.commands.cli import main
 
 sys.exit(main())

@@ -1,28 +1,71 @@
-"""Validation helpers used at the public boundaries (never ``assert``)."""
+"""Validation of public inputs, shared by :mod:`fsf_opt` and :mod:`verification`.
+
+Checks run once, at a public boundary (never with ``assert``); private modules assume
+validated ``float64`` arrays.  Every message names the argument as the caller wrote it.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Any
+
 import numpy as np
 
-from ._errors import InputError
+from fsf_opt._errors import InputError
+
+
+def _float_array(value: object, name: str, what: str) -> np.ndarray:
+    """``value`` as a real ``float64`` array (a complex array with zero imaginary part is
+    accepted), or raise :class:`InputError` naming ``name``."""
+    try:
+        arr = np.asarray(value)
+    except (TypeError, ValueError):  # ragged lists and the like
+        raise InputError(f"`{name}` must be a {what}; got {type(value).__name__}") from None
+    if arr.dtype == object:
+        raise InputError(f"`{name}` must be a {what}; got a ragged or object array")
+    if np.iscomplexobj(arr):
+        if np.any(arr.imag != 0):
+            raise InputError(f"`{name}` must be real; got a complex matrix")
+        arr = arr.real
+    if not (np.issubdtype(arr.dtype, np.number) or arr.dtype == bool):
+        raise InputError(f"`{name}` must be numeric; got dtype {arr.dtype}")
+    return np.array(arr, dtype=np.float64)
+
+
+def _check_finite(arr: np.ndarray, name: str) -> np.ndarray:
+    if not np.all(np.isfinite(arr)):
+        bad = np.argwhere(~np.isfinite(arr))[0]
+        count = int(np.count_nonzero(~np.isfinite(arr)))
+        raise InputError(f"`{name}` must be finite; got {count} NaN or infinite entries "
+                         f"(first at {tuple(int(i) for i in bad)}: {arr[tuple(bad)]})")
+    return arr
 
 
 def as_matrix(value: object, name: str, *, shape: tuple[int, int] | None = None,
               dtype: type = np.float64) -> np.ndarray:
     """Return ``value`` as a finite 2-D float64 array, or raise :class:`InputError`."""
-    try:
-        arr = np.array(value, dtype=dtype)
-    except (TypeError, ValueError):
-        raise InputError(f"`{name}` must be a numeric matrix; got {type(value).__name__}") from None
+    arr = _float_array(value, name, "numeric matrix").astype(dtype, copy=False)
     if arr.ndim != 2:
         raise InputError(f"`{name}` must be a 2-D matrix; got {arr.ndim} dimension(s)")
     if shape is not None and arr.shape != shape:
         raise InputError(f"`{name}` has the wrong shape; expected {shape} but found {arr.shape}")
-    if not np.all(np.isfinite(arr)):
-        bad = np.argwhere(~np.isfinite(arr))[0]
-        raise InputError(f"`{name}` must be finite; entry {tuple(int(i) for i in bad)} is "
-                         f"{arr[tuple(bad)]}")
-    return arr
+    return _check_finite(arr, name)
+
+
+def as_square_matrix(value: object, name: str = "A") -> np.ndarray:
+    """Return ``value`` as a finite, real, square, non-empty ``float64`` array.
+
+    Raises
+    ------
+    InputError
+        If ``value`` is not a 2-D square array of finite real numbers.
+    """
+    arr = _float_array(value, name, "square real matrix")
+    if arr.ndim != 2 or arr.shape[0] != arr.shape[1]:
+        raise InputError(f"`{name}` must be square; got shape {arr.shape}")
+    if arr.shape[0] == 0:
+        raise InputError(f"`{name}` must be non-empty; got shape {arr.shape}")
+    return _check_finite(arr, name)
 
 
 def check_square(arr: np.ndarray, name: str) -> int:
@@ -80,3 +123,46 @@ def check_finite_scalar(value: object, name: str, *, positive: bool = False,
     if nonnegative and x < 0:
         raise InputError(f"`{name}` must be non-negative; got {x!r}")
     return x
+
+
+def check_positive(value: Any, name: str, *, upper: float | None = None) -> float:
+    """Return ``value`` as a positive finite float (``< upper`` if given)."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"`{name}` must be a positive number; got {value!r}") from exc
+    if not (np.isfinite(v) and v > 0):
+        raise InputError(f"`{name}` must be a positive number; got {value!r}")
+    if upper is not None and not v < upper:
+        raise InputError(f"`{name}` must be smaller than {upper:g}; got {value!r}")
+    return v
+
+
+def check_order(order: Any, *, low: float = 0.0, high: float = 2.0) -> float:
+    """Return the commensurate order as a float in the open interval ``(low, high)``.
+
+    Raises
+    ------
+    InputError
+        If ``order`` is not a real number with ``low < order < high``.
+    """
+    if isinstance(order, bool):
+        raise InputError(f"`order` must be a real number in ({low:g}, {high:g}); got {order!r}")
+    try:
+        value = float(order)
+    except (TypeError, ValueError) as exc:
+        raise InputError(
+            f"`order` must be a real number in ({low:g}, {high:g}); got {order!r}"
+        ) from exc
+    if not (low < value < high):
+        raise InputError(f"`order` must lie in ({low:g}, {high:g}); got {value!r}")
+    return value
+
+
+def check_options(options: Mapping[str, Any] | None, name: str = "solver_options") -> dict:
+    """Return a copy of an optional mapping of solver options."""
+    if options is None:
+        return {}
+    if not isinstance(options, Mapping):
+        raise InputError(f"`{name}` must be a mapping or None; got {type(options).__name__}")
+    return dict(options)

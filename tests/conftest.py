@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import pytest
 
-from fsf_opt.problem import load_problem
+from fsf_opt.model.problem import load_problem
 
 
 @pytest.fixture(scope="session", autouse=True)
 def _single_threaded_blas():
     """As the CLI does: one BLAS thread (much faster for the matrix sizes used here)."""
-    from fsf_opt._selection import blas_threads
+    from fsf_opt.optimise.selection import blas_threads
 
     with blas_threads(1):
         yield

@@ -6,9 +6,9 @@ import json
 
 import pytest
 
-from fsf_opt.bench import applicable_methods, bench_row, markdown_table
-from fsf_opt.cli import main
-from fsf_opt.scale import growth_exponent, scale_point
+from fsf_opt.commands.bench import applicable_methods, bench_row, markdown_table
+from fsf_opt.commands.cli import main
+from fsf_opt.commands.scale import growth_exponent, scale_point
 
 
 def test_rows_state_stability_on_the_full_model(two_dof, abe):

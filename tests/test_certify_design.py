@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from fsf_opt import InputError
-from fsf_opt.baseline import reduced_baseline, transform_baseline
-from fsf_opt.cli import main
+from fsf_opt.commands.cli import main
+from fsf_opt.thesis.baseline import reduced_baseline, transform_baseline
 from verification.design import certify_design, ideal_loop_matrix
 
 
@@ -48,7 +48,7 @@ def test_abe_thesis_loops_are_refuted_on_the_full_model(abe, baseline):
 
 
 def test_abe_lqr_ideal_loop_is_certified_quickly(abe):
-    from fsf_opt.baseline import lqr_baseline
+    from fsf_opt.thesis.baseline import lqr_baseline
 
     cert = certify_design(abe, lqr_baseline(abe).design, loop="ideal")
     assert cert.verdict == "certified" and cert.wall_s < 10
@@ -124,7 +124,7 @@ def test_cli_certify_bad_input(tmp_path, capsys, content, match):
 
 def test_user_channel_off_the_problem_grid_refines_the_base_order(two_dof):
     # a D^(1/3) channel on a base-1/2 problem: the ideal loop is posed with base 1/6
-    from fsf_opt.design import Design
+    from fsf_opt.fractional.design import Design
 
     d = Design(problem="two_dof", method="user", channels=[("w1", "1/3"), ("w1", "1")],
                gain=[[0.0, 0.1], [0.0, 0.0]])

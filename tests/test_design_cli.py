@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from fsf_opt.cli import main
+from fsf_opt.commands.cli import main
 
 
 def test_design_report_has_objective_verification_and_validation(tmp_path, capsys):

@@ -5,13 +5,13 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from fsf_opt.baseline import lqr_baseline, transform_baseline
-from fsf_opt.evaluate import lqr_bound, objective, realised_loop
-from fsf_opt.expanded import expand
-from fsf_opt.lqr import state_space
-from fsf_opt.modal import principal_modes
-from fsf_opt.plant import realised_plant
-from fsf_opt.problem import initial_covariance
+from fsf_opt.fractional.expanded import expand
+from fsf_opt.fractional.modal import principal_modes
+from fsf_opt.model.problem import initial_covariance
+from fsf_opt.realised.evaluate import lqr_bound, objective, realised_loop
+from fsf_opt.realised.plant import realised_plant
+from fsf_opt.thesis.baseline import lqr_baseline, transform_baseline
+from fsf_opt.thesis.lqr import state_space
 
 
 @pytest.mark.parametrize("name", ["two_dof", "two_dof_viscoelastic", "abe_beam"])

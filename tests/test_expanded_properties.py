@@ -17,10 +17,10 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from fsf_opt import InputError
-from fsf_opt.expanded import Channel, expand, expand_matrices
-from fsf_opt.modal import principal_modes
-from fsf_opt.structure import Structure
-from fsf_opt.transforms import transformation
+from fsf_opt.fractional.expanded import Channel, expand, expand_matrices
+from fsf_opt.fractional.modal import principal_modes
+from fsf_opt.model.structure import Structure
+from fsf_opt.thesis.transforms import transformation
 
 SETTINGS = settings(max_examples=25, deadline=None,
                     suppress_health_check=[HealthCheck.too_slow])
@@ -45,7 +45,7 @@ def structures(draw, viscous=False):
 
 
 def _pencil_poles(s: Structure) -> np.ndarray:
-    from fsf_opt.lqr import state_space
+    from fsf_opt.thesis.lqr import state_space
 
     A, _ = state_space(s.M, s.K, s.D, s.C)
     return np.linalg.eigvals(A)

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from fsf_opt import InputError, ProblemFileError
-from fsf_opt.lqr import care_newton
-from fsf_opt.perturb import polytope_vertices, sample_scalings, scaled_problem
-from fsf_opt.problem import load_problem
-from fsf_opt.sweep import run_sweep, task_seeds
+from fsf_opt.model.perturb import polytope_vertices, sample_scalings, scaled_problem
+from fsf_opt.model.problem import load_problem
+from fsf_opt.optimise.sweep import run_sweep, task_seeds
+from fsf_opt.thesis.lqr import care_newton
 
 
 def test_families_instantiate_at_a_size():
@@ -48,12 +48,12 @@ def test_newton_kleinman_matches_schur_care():
 
 def test_lqr_on_a_wide_band_beam_uses_the_fallback():
     # 50 elements: frequencies from 12 to 1.8e6 rad/s; the Schur CARE cannot reorder
-    from fsf_opt.baseline import lqr_baseline
+    from fsf_opt.thesis.baseline import lqr_baseline
 
     p = load_problem("cantilever_beam:50")
     res = lqr_baseline(p).lqr
     assert np.max(res.poles.real) < 0
-    from fsf_opt.lqr import state_space
+    from fsf_opt.thesis.lqr import state_space
 
     A, B = state_space(p.structure.M, p.structure.K, p.structure.D, p.structure.C)
     resid = A.T @ res.S + res.S @ A - res.S @ B @ res.G + p.Q

@@ -1,4 +1,4 @@
-"""Tests of :mod:`fsf_opt.fracexp` -- ``D^alpha[e^{zt}]``, thesis Eq 90-128 and Figure 2."""
+"""Tests of :mod:`fsf_opt.fractional.fracexp`: ``D^alpha[e^{zt}]``, thesis Eq 90-128, Figure 2."""
 
 from __future__ import annotations
 
@@ -15,8 +15,10 @@ from hypothesis import strategies as st
 from pymittagleffler import mittag_leffler
 from scipy import special
 
-from fsf_opt import fracexp as fe
 from fsf_opt._errors import InputError
+from fsf_opt.fractional import fracexp as fe
+from fsf_opt.fractional.fracexp_quadrature import exact_quadrature
+from fsf_opt.thesis.figure2 import generalized_sinusoid, plot_figure2
 
 #: Figure 2 data (thesis p. 45): alpha = 0.5, zeta = 0.1, omega_n = pi, N = 60; z from Eq 93.
 ZETA, OMEGA_N = 0.1, math.pi
@@ -39,7 +41,7 @@ def rel_err(value, ref) -> float:
 @pytest.mark.parametrize("z", Z_GRID, ids=lambda z: f"{z:.3g}")
 def test_exact_matches_branch_cut_quadrature(z):
     for alpha in ALPHAS:
-        assert rel_err(fe.exact_quadrature(z, alpha, TIMES), fe.exact(z, alpha, TIMES)) < 1e-9
+        assert rel_err(exact_quadrature(z, alpha, TIMES), fe.exact(z, alpha, TIMES)) < 1e-9
 
 
 @settings(max_examples=25, deadline=None)
@@ -47,18 +49,18 @@ def test_exact_matches_branch_cut_quadrature(z):
        t=st.floats(0.05, 10.0))
 def test_exact_matches_quadrature_property(mod, arg, alpha, t):
     z = mod * complex(math.cos(arg * math.pi), math.sin(arg * math.pi))
-    assert rel_err(fe.exact_quadrature(z, alpha, t), fe.exact(z, alpha, t)) < 1e-9
+    assert rel_err(exact_quadrature(z, alpha, t), fe.exact(z, alpha, t)) < 1e-9
 
 
 @pytest.mark.parametrize("x", [0.3, 1.0, 4.0])
 def test_quadrature_on_branch_cut_uses_principal_value(x):
     # z = -x: the pole sits on the cut; the identity holds as the limit from either side.
     for alpha in ALPHAS:
-        q = fe.exact_quadrature(-x, alpha, TIMES)
+        q = exact_quadrature(-x, alpha, TIMES)
         assert np.all(q.imag == 0.0)
         assert rel_err(q, fe.exact(-x, alpha, TIMES)) < 1e-9
         # ... and it is the limit of the off-cut identity (|arg z| -> pi).
-        near = fe.exact_quadrature(complex(-x, 1e-9), alpha, TIMES)
+        near = exact_quadrature(complex(-x, 1e-9), alpha, TIMES)
         assert rel_err(near, q) < 1e-7
 
 
@@ -66,7 +68,7 @@ def test_z_zero_gives_power_law():
     for alpha in ALPHAS:
         ref = TIMES ** (-alpha) / math.gamma(1.0 - alpha)  # D^alpha[1], thesis Eq 100
         assert rel_err(fe.exact(0.0, alpha, TIMES), ref) < 1e-13
-        assert rel_err(fe.exact_quadrature(0.0, alpha, TIMES), ref) < 1e-9
+        assert rel_err(exact_quadrature(0.0, alpha, TIMES), ref) < 1e-9
         assert rel_err(fe.series(0.0, alpha, TIMES, terms=3), ref) < 1e-15
 
 
@@ -94,7 +96,7 @@ def test_mittag_leffler_known_values():
 def test_integer_order_limits(z):
     # alpha -> 0: D^0 e^{zt} = e^{zt}; alpha -> 1: D^1 e^{zt} = z e^{zt}.
     t = np.array([0.1, 1.0, 3.0])
-    for f in (fe.exact, fe.series, fe.residue, fe.exact_quadrature):
+    for f in (fe.exact, fe.series, fe.residue, exact_quadrature):
         assert rel_err(f(z, 1e-9, t), np.exp(z * t)) < 1e-7
         assert rel_err(f(z, 1.0 - 1e-9, t), z * np.exp(z * t)) < 1e-7
 
@@ -141,7 +143,7 @@ def test_residue_error_decays_like_leading_watson_term(alpha):
 
 def test_shapes_and_scalars():
     t2 = np.array([[0.1, 0.2, 0.3], [1.0, 2.0, 3.0]])
-    for f in (fe.series, fe.residue, fe.asymptotic, fe.exact, fe.exact_quadrature):
+    for f in (fe.series, fe.residue, fe.asymptotic, fe.exact, exact_quadrature):
         out = f(Z_FIG2, 0.5, t2)
         assert out.shape == t2.shape and out.dtype == np.complex128
         assert np.ndim(f(Z_FIG2, 0.5, 1.0)) == 0
@@ -155,28 +157,28 @@ def test_generalized_sinusoid_uses_imaginary_part_for_every_kind():
     pairs = {"exact": fe.exact(Z_FIG2, 0.5, t), "residue": fe.residue(Z_FIG2, 0.5, t),
              "series": fe.series(Z_FIG2, 0.5, t, terms=60)}
     for kind, raw in pairs.items():
-        f = fe.generalized_sinusoid(kind, 0.5, ZETA, OMEGA_N, theta)
+        f = generalized_sinusoid(kind, 0.5, ZETA, OMEGA_N, theta)
         assert f.dtype == np.float64
         np.testing.assert_allclose(f, OMEGA_N**-0.5 * raw.imag, rtol=1e-13, atol=1e-15)
 
 
 def test_generalized_sinusoid_zero_initial_displacement_and_omega_independence():
     theta = np.array([1e-8, 1e-6, 1e-4])
-    f = fe.generalized_sinusoid("exact", 0.5, ZETA, OMEGA_N, theta)
+    f = generalized_sinusoid("exact", 0.5, ZETA, OMEGA_N, theta)
     # Im D^alpha e^{zt} ~ Im(zhat) theta^{1-alpha} / Gamma(2-alpha) -> 0 (sine-like response)
     ref = math.sqrt(1 - ZETA**2) * theta**0.5 / math.gamma(1.5)
     np.testing.assert_allclose(f, ref, rtol=1e-3)
     theta = np.linspace(0.1, 18.0, 40)  # series still converged (it breaks near 22)
     # the series sum cancels terms of size ~e^theta, so it agrees only to ~e^18 * eps
     for kind, atol in (("exact", 1e-12), ("residue", 1e-12), ("series", 1e-8)):
-        a = fe.generalized_sinusoid(kind, 0.5, ZETA, OMEGA_N, theta)
-        b = fe.generalized_sinusoid(kind, 0.5, ZETA, 7.3, theta)
+        a = generalized_sinusoid(kind, 0.5, ZETA, OMEGA_N, theta)
+        b = generalized_sinusoid(kind, 0.5, ZETA, 7.3, theta)
         np.testing.assert_allclose(a, b, rtol=1e-9, atol=atol)
 
 
 def test_figure2_behaviour():
     theta = np.linspace(0.01, 30.0, 1500)
-    ex, res, ser = (fe.generalized_sinusoid(k, 0.5, ZETA, OMEGA_N, theta)
+    ex, res, ser = (generalized_sinusoid(k, 0.5, ZETA, OMEGA_N, theta)
                     for k in ("exact", "residue", "series"))
     amp = np.max(np.abs(ex))
     first = theta < PERIOD / 4
@@ -188,7 +190,7 @@ def test_figure2_behaviour():
 
 
 def test_plot_figure2_writes_png(tmp_path):
-    out = fe.plot_figure2(tmp_path / "figure2.png")
+    out = plot_figure2(tmp_path / "figure2.png")
     assert out == tmp_path / "figure2.png"
     data = out.read_bytes()
     assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 10_000
@@ -199,7 +201,7 @@ def test_import_does_not_load_matplotlib():
     root = Path(__file__).resolve().parents[1]
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get(
         "PYTHONPATH", "")])}
-    code = "import sys, fsf_opt.fracexp; print('matplotlib' in sys.modules)"
+    code = "import sys, fsf_opt.fractional.fracexp; print('matplotlib' in sys.modules)"
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          env=env, cwd=root, check=True)
     assert res.stdout.strip() == "False"
@@ -208,14 +210,14 @@ def test_import_does_not_load_matplotlib():
 # --------------------------------------------------------------------------- bad input
 @pytest.mark.parametrize("alpha", [0.0, 1.0, 1.5, -0.1, float("nan"), True, "0.5"])
 def test_bad_alpha(alpha):
-    for f in (fe.series, fe.residue, fe.asymptotic, fe.exact, fe.exact_quadrature):
+    for f in (fe.series, fe.residue, fe.asymptotic, fe.exact, exact_quadrature):
         with pytest.raises(InputError, match="`alpha`"):
             f(1j, alpha, 1.0)
 
 
 @pytest.mark.parametrize("z", [float("nan"), complex(1.0, float("nan")), complex("inf"), "x"])
 def test_bad_z(z):
-    for f in (fe.series, fe.residue, fe.asymptotic, fe.exact, fe.exact_quadrature):
+    for f in (fe.series, fe.residue, fe.asymptotic, fe.exact, exact_quadrature):
         with pytest.raises(InputError, match="`z`"):
             f(z, 0.5, 1.0)
     with pytest.raises(InputError, match="`z` must be non-zero"):
@@ -224,7 +226,7 @@ def test_bad_z(z):
 
 @pytest.mark.parametrize("t", [-1.0, [0.5, -0.1], float("nan"), float("inf"), [1j]])
 def test_bad_t(t):
-    for f in (fe.series, fe.residue, fe.asymptotic, fe.exact, fe.exact_quadrature):
+    for f in (fe.series, fe.residue, fe.asymptotic, fe.exact, exact_quadrature):
         with pytest.raises(InputError, match="`t`"):
             f(1j, 0.5, t)
     with pytest.raises(InputError, match="`t` must be finite and > 0"):
@@ -238,23 +240,23 @@ def test_bad_terms(terms):
     with pytest.raises(InputError, match="`terms`"):
         fe.asymptotic(1j, 0.5, 1.0, terms=terms)
     with pytest.raises(InputError, match="`terms`"):
-        fe.generalized_sinusoid("series", 0.5, 0.1, 1.0, 1.0, terms=terms)
+        generalized_sinusoid("series", 0.5, 0.1, 1.0, 1.0, terms=terms)
 
 
 def test_bad_sinusoid_and_plot_arguments(tmp_path):
     with pytest.raises(InputError, match="`kind`"):
-        fe.generalized_sinusoid("asymptotic", 0.5, 0.1, 1.0, 1.0)  # type: ignore[arg-type]
+        generalized_sinusoid("asymptotic", 0.5, 0.1, 1.0, 1.0)  # type: ignore[arg-type]
     with pytest.raises(InputError, match="`zeta`"):
-        fe.generalized_sinusoid("exact", 0.5, 1.0, 1.0, 1.0)
+        generalized_sinusoid("exact", 0.5, 1.0, 1.0, 1.0)
     with pytest.raises(InputError, match="`omega_n`"):
-        fe.generalized_sinusoid("exact", 0.5, 0.1, 0.0, 1.0)
+        generalized_sinusoid("exact", 0.5, 0.1, 0.0, 1.0)
     with pytest.raises(InputError, match="`theta`"):
-        fe.generalized_sinusoid("exact", 0.5, 0.1, 1.0, [0.0, 1.0])
-    assert fe.generalized_sinusoid("residue", 0.5, 0.1, 1.0, 0.0) > 0.0
+        generalized_sinusoid("exact", 0.5, 0.1, 1.0, [0.0, 1.0])
+    assert generalized_sinusoid("residue", 0.5, 0.1, 1.0, 0.0) > 0.0
     with pytest.raises(InputError, match="`path`"):
-        fe.plot_figure2(tmp_path / "figure2.pdf")
+        plot_figure2(tmp_path / "figure2.pdf")
     with pytest.raises(InputError, match="`path`"):
-        fe.plot_figure2(tmp_path / "missing" / "figure2.png")
+        plot_figure2(tmp_path / "missing" / "figure2.png")
     with pytest.raises(InputError, match="`theta_max`"):
-        fe.plot_figure2(tmp_path / "figure2.png", theta_max=-1.0)
+        plot_figure2(tmp_path / "figure2.png", theta_max=-1.0)
     assert list(tmp_path.iterdir()) == []

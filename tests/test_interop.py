@@ -15,14 +15,14 @@ import pytest
 control = pytest.importorskip("control")
 
 from fsf_opt._errors import InputError  # noqa: E402
-from fsf_opt.baseline import lqr_baseline, reduced_baseline, transform_baseline  # noqa: E402
-from fsf_opt.evaluate import lqr_bound, realised_loop  # noqa: E402
-from fsf_opt.interop import plant_statespace, to_statespace  # noqa: E402
-from fsf_opt.lqr import lqr, state_space  # noqa: E402
-from fsf_opt.performance import closed_loop_cost, lqr_cost  # noqa: E402
-from fsf_opt.plant import realised_plant  # noqa: E402
-from fsf_opt.problem import initial_covariance  # noqa: E402
+from fsf_opt.model.problem import initial_covariance  # noqa: E402
+from fsf_opt.realised.evaluate import lqr_bound, realised_loop  # noqa: E402
+from fsf_opt.realised.interop import plant_statespace, to_statespace  # noqa: E402
+from fsf_opt.realised.performance import closed_loop_cost, lqr_cost  # noqa: E402
+from fsf_opt.realised.plant import realised_plant  # noqa: E402
 from fsf_opt.simulate import simulate_structure_realised  # noqa: E402
+from fsf_opt.thesis.baseline import lqr_baseline, reduced_baseline, transform_baseline  # noqa: E402
+from fsf_opt.thesis.lqr import lqr, state_space  # noqa: E402
 
 
 def relnorm(a, b) -> float:

@@ -24,15 +24,15 @@ import scipy.linalg as sla
 from scipy.optimize import minimize
 
 from fsf_opt._errors import InputError, SolverError
-from fsf_opt.nlp import (
+from fsf_opt.optimise._callbacks import objective_callback
+from fsf_opt.optimise._nlp_problem import NlpProblem
+from fsf_opt.optimise.nlp import (
     SUCCESS_STATUSES,
     OutputFeedbackResult,
-    _objective_callback,
-    _Problem,
     design_output_feedback,
 )
-from fsf_opt.performance import closed_loop_cost, lqr_cost
-from fsf_opt.realisation import realise_channels
+from fsf_opt.realised.performance import closed_loop_cost, lqr_cost
+from fsf_opt.realised.realisation import realise_channels
 
 J_LQR_2DOF = 185.0049792220699
 EXCESS_INTEGER = 0.0019015  # J/J_lqr - 1, this NLP, 5 digits
@@ -134,8 +134,8 @@ def test_casadi_callback_gradient_matches_finite_differences():
     Q, R, X0 = np.eye(5), np.eye(2), np.eye(5)
     rows, cols = np.nonzero(np.ones((2, 2), dtype=bool))
     F_ref = 0.05 * np.ones((2, 2))
-    problem = _Problem(A, B, C, Q, R, X0, rows, cols, decay=0.0, rtol=1e-10, F_ref=F_ref)
-    f = _objective_callback(problem)
+    problem = NlpProblem(A, B, C, Q, R, X0, rows, cols, decay=0.0, rtol=1e-10, F_ref=F_ref)
+    f = objective_callback(problem)
     z = ca.MX.sym("z", rows.size)
     jac = ca.Function("dJdz", [z], [ca.jacobian(f(z), z)])
     z0 = problem.z_of(F_ref) + 0.1
@@ -296,7 +296,7 @@ def test_progress_lines_and_default_silence(capfd):
 
 
 def test_casadi_is_imported_lazily():
-    code = "import sys, fsf_opt.nlp; print('casadi' in sys.modules)"
+    code = "import sys, fsf_opt.optimise.nlp; print('casadi' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True).stdout.strip()
     assert out == "False"
@@ -332,7 +332,7 @@ def test_validation(change, needle):
 
 def test_restarts_resume_from_the_best_iterate(monkeypatch):
     """Make the iteration limit restartable to exercise the restart loop."""
-    import fsf_opt.nlp as nlp
+    import fsf_opt.optimise._nlp_runner as nlp
 
     A, B, C = random_plant(5)
     n, m = B.shape

@@ -18,12 +18,12 @@ import numpy as np
 import pytest
 
 from fsf_opt._errors import InputError, SolverError
-from fsf_opt._ideal_margin import IdealLoop, MarginConstraint
-from fsf_opt._selection import balanced_loop, blas_threads, group_channels, select_dofs
-from fsf_opt.design import Design
-from fsf_opt.evaluate import lqr_bound, objective, realised_loop
-from fsf_opt.expanded import expand
-from fsf_opt.optimise import AUTO_IDEAL_MARGIN, optimise_design
+from fsf_opt.fractional.design import Design
+from fsf_opt.fractional.expanded import expand
+from fsf_opt.optimise.design_search import AUTO_IDEAL_MARGIN, optimise_design
+from fsf_opt.optimise.ideal_margin import IdealLoop, MarginConstraint
+from fsf_opt.optimise.selection import balanced_loop, blas_threads, group_channels, select_dofs
+from fsf_opt.realised.evaluate import lqr_bound, objective, realised_loop
 
 EXCESS_FRACTIONAL = 0.00051795  # two_dof, w1, four channels
 EXCESS_INTEGER = 0.0019015      # two_dof, w1, D^0 and D^1
@@ -178,7 +178,7 @@ def test_min_decay_is_met(two_dof):
 
 
 def test_margin_jacobian_matches_finite_differences(abe):
-    from fsf_opt.baseline import transform_baseline
+    from fsf_opt.thesis.baseline import transform_baseline
 
     d = transform_baseline(abe).design
     loop = IdealLoop(abe, d.channels)
@@ -198,7 +198,7 @@ def test_margin_jacobian_matches_finite_differences(abe):
 def test_balancing_leaves_the_index_unchanged(two_dof, two_dof_design):
     design, _ = two_dof_design
     loop = balanced_loop(two_dof, design.channels)
-    from fsf_opt.performance import closed_loop_cost
+    from fsf_opt.realised.performance import closed_loop_cost
 
     J = closed_loop_cost(loop.A, loop.B, loop.C, design.gain, loop.Q, loop.R, loop.X0).J
     assert J == pytest.approx(objective(two_dof, design)["J"], rel=1e-10)
@@ -228,7 +228,7 @@ def test_unreachable_margin_is_a_solver_error(two_dof):
 
 
 def test_cli_bad_budget_exits_2(tmp_path, capsys):
-    from fsf_opt.cli import main
+    from fsf_opt.commands.cli import main
 
     assert main(["design", "two_dof", "--method", "nlp", "--budget", "5",
                  "--out", str(tmp_path)]) == 2
@@ -239,7 +239,7 @@ def test_cli_bad_budget_exits_2(tmp_path, capsys):
 def test_cli_design_nlp_writes_design_json(tmp_path):
     import json
 
-    from fsf_opt.cli import main
+    from fsf_opt.commands.cli import main
 
     assert main(["design", "two_dof", "--method", "nlp", "--out", str(tmp_path), "--quiet"]) == 0
     data = json.loads((tmp_path / "design.json").read_text())

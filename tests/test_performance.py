@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from fsf_opt._errors import InputError, NotStabilisableError, SolverError
-from fsf_opt.performance import (
+from fsf_opt.realised.performance import (
     STABILITY_RTOL,
     closed_loop_cost,
     lqr_cost,

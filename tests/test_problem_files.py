@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from fsf_opt import InputError, ProblemFileError
-from fsf_opt.cli import main
-from fsf_opt.problem import initial_covariance, load_problem
+from fsf_opt.commands.cli import main
+from fsf_opt.model.problem import initial_covariance, load_problem
 from problems import shipped_problems
 
 GOOD = """

@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from fsf_opt._errors import InputError
-from fsf_opt.realisation import (
+from fsf_opt.realised.realisation import (
     ChannelFilter,
     RationalFilter,
     channel_filter,

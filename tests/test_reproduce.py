@@ -1,6 +1,6 @@
 """Every printed Example-1 value (and the calibrated ABE frequencies) is a test.
 
-Reference values: ``fsf_opt.thesis_values`` (transcribed from thesis.txt with the
+Reference values: ``fsf_opt.thesis.values`` (transcribed from thesis.txt with the
 printed decimals; OCR corrections listed in its ``ERRATA``).  Tolerance: half a
 unit in the last printed decimal, or for ``G* = G Phi`` the rounding of the
 printed ``G`` propagated through ``Phi``.
@@ -12,9 +12,9 @@ import json
 
 import pytest
 
-from fsf_opt import thesis_values as tv
-from fsf_opt.cli import main
-from fsf_opt.reproduce import HALF_UNIT, reproduce
+from fsf_opt.commands.cli import main
+from fsf_opt.thesis import values as tv
+from fsf_opt.thesis.reproduce import HALF_UNIT, reproduce
 
 ROWS = reproduce()
 EXACT = [r for r in ROWS if r.kind == "exact"]

@@ -13,16 +13,15 @@ from hypothesis import strategies as st
 from scipy.special import erfcx, gamma, wofz
 
 from fsf_opt._errors import InputError, SolverError
-from fsf_opt.baseline import lqr_baseline, transform_baseline
-from fsf_opt.design import Design
-from fsf_opt.expanded import Channel, expand
-from fsf_opt.lqr import lqr, state_space
+from fsf_opt.fractional.design import Design
+from fsf_opt.fractional.expanded import Channel, expand
+from fsf_opt.fractional.simulate import _mittag_leffler
+from fsf_opt.fractional.structure_response import _forced_terms
+from fsf_opt.model.structure import Structure
 from fsf_opt.simulate import (
     CONDITION_LIMIT,
     HISTORIES,
     StructureResponse,
-    _forced_terms,
-    _mittag_leffler,
     initial_state,
     plot_responses,
     simulate_ideal,
@@ -30,7 +29,8 @@ from fsf_opt.simulate import (
     simulate_structure_ideal,
     simulate_structure_realised,
 )
-from fsf_opt.structure import Structure
+from fsf_opt.thesis.baseline import lqr_baseline, transform_baseline
+from fsf_opt.thesis.lqr import lqr, state_space
 
 
 def rel(a, b) -> float:

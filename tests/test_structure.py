@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from fsf_opt import InputError, SolverError
-from fsf_opt.builders import euler_bernoulli_beam, spring_mass_chain
-from fsf_opt.calibration import calibrate
-from fsf_opt.orders import base_denominator, parse_order
-from fsf_opt.structure import Structure
+from fsf_opt.model.builders import euler_bernoulli_beam, spring_mass_chain
+from fsf_opt.model.calibration import calibrate
+from fsf_opt.model.orders import base_denominator, parse_order
+from fsf_opt.model.structure import Structure
 
 M2 = np.diag([0.5, 0.5])
 K2 = np.array([[6.0, -2.0], [-2.0, 6.0]])

@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from fsf_opt._errors import InputError
+from fsf_opt._validate import as_square_matrix, check_options, check_order, check_positive
 
 from ._balance import Balanced
 from ._certificate import Certificate, verdict_from
@@ -26,7 +27,6 @@ from ._eigen import EigenReport, Spectrum, analyse
 from ._lmi import default_form
 from ._modal import modal_certificate
 from ._sdp import solve_lmi
-from ._validate import as_square_matrix, check_options, check_order, check_positive
 
 __all__ = ["certify", "METHODS", "SDP", "MODAL", "EIGEN", "run_attempts", "assemble"]
 

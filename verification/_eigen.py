@@ -56,8 +56,9 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg as sla
 
+from fsf_opt._validate import as_square_matrix, check_order
+
 from ._balance import Balanced, balance
-from ._validate import as_square_matrix, check_order
 
 __all__ = ["EigenReport", "Spectrum", "analyse", "eigen_test", "sector_distance", "spectrum"]
 

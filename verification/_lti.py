@@ -40,13 +40,13 @@ import numpy as np
 import scipy.linalg as sla
 
 from fsf_opt._errors import InputError
+from fsf_opt._validate import as_square_matrix, check_options, check_positive
 
 from ._balance import Balanced, balance
 from ._certificate import Certificate
 from ._certify import MODAL, SDP, assemble, run_attempts
 from ._eigen import analyse
 from ._sdp import recheck
-from ._validate import as_square_matrix, check_options, check_positive
 
 __all__ = ["certify_lti", "LYAPUNOV"]
 

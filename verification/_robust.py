@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from fsf_opt._errors import InputError
+from fsf_opt._validate import as_square_matrix, check_options, check_order, check_positive
 
 from ._balance import balance_common
 from ._certificate import Certificate, verdict_from
@@ -38,7 +39,6 @@ from ._certify import SDP
 from ._eigen import analyse
 from ._lmi import default_form
 from ._sdp import solve_lmi
-from ._validate import as_square_matrix, check_options, check_order, check_positive
 
 __all__ = ["certify_common", "COMMON"]
 

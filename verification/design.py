@@ -23,9 +23,8 @@ from fractions import Fraction
 import numpy as np
 
 from fsf_opt._errors import InputError
-from fsf_opt.design import Design
-from fsf_opt.expanded import expand
-from fsf_opt.problem import Problem
+from fsf_opt.fractional.design import Design, ideal_loop_matrix
+from fsf_opt.model.problem import Problem
 
 from ._certificate import Certificate, json_safe
 
@@ -97,20 +96,6 @@ def _loop_dict(c: Certificate) -> dict:
     d = c.to_dict()
     d.pop("eigenvalues", None)  # large; the pole map shows them
     return d
-
-
-def ideal_loop_matrix(problem: Problem, design: Design) -> tuple[np.ndarray, int]:
-    """``(A - B G* C_y, m)``: the ideal closed loop on the full model, base order ``1/m``."""
-    fs = expand(problem.structure, problem.n, extra_orders=[c.order for c in design.channels])
-    for c in design.channels:
-        problem.structure.dof_index(c.dof)
-    gain = np.asarray(design.gain, dtype=float)
-    if gain.shape != (problem.structure.n_inputs, len(design.channels)):
-        raise InputError(
-            f"design `gain` must have shape ({problem.structure.n_inputs}, "
-            f"{len(design.channels)}) for this problem; got {gain.shape}"
-        )
-    return fs.closed(gain, design.channels), fs.m
 
 
 def _nearest_modes(problem: Problem, poles: np.ndarray) -> list[dict]:
@@ -187,7 +172,7 @@ def certify_design(
         unstable["ideal"] = _nearest_modes(problem, s)
         findings.append(_finding("ideal", cert, unstable["ideal"], A_ideal.shape[0], m))
     if loop in ("realised", "both"):
-        from fsf_opt.evaluate import realised_loop
+        from fsf_opt.realised.evaluate import realised_loop
 
         rl = realised_loop(problem, design.channels)
         A_cl = rl.closed(design.gain)
@@ -212,7 +197,7 @@ def certify_design(
     findings += _spillover_findings(design, unstable)
     rob = mc = None
     if robust is not None:
-        from fsf_opt.perturb import polytope_vertices, scaled_problem
+        from fsf_opt.model.perturb import polytope_vertices, scaled_problem
 
         from .montecarlo import monte_carlo_robustness
 
@@ -279,7 +264,7 @@ def _scaling_text(scaling: dict) -> str:
 
 
 def _names(problem: Problem) -> list[str]:
-    from fsf_opt.perturb import parameter_names
+    from fsf_opt.model.perturb import parameter_names
 
     return list(parameter_names(problem))
 

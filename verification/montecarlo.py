@@ -1,9 +1,9 @@
 """Monte-Carlo robustness of a design: the exact eigen test at random parameter samples.
 
 Each sample scales ``M``, ``K`` and ``K_V`` by factors drawn uniformly in
-``[1 - p/100, 1 + p/100]`` (:mod:`fsf_opt.perturb`); the ideal loop of the fixed
+``[1 - p/100, 1 + p/100]`` (:mod:`fsf_opt.model.perturb`); the ideal loop of the fixed
 design is rebuilt and tested (Matignon).  Samples carry their own seeds, spawned
-from one seed, and run through :func:`fsf_opt.sweep.run_sweep`, so a Dask run
+from one seed, and run through :func:`fsf_opt.optimise.sweep.run_sweep`, so a Dask run
 gives exactly the serial result.  This is sampled evidence, not a certificate,
 and the result says so.
 """
@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fsf_opt.design import Design
-from fsf_opt.problem import Problem
+from fsf_opt.fractional.design import Design
+from fsf_opt.model.problem import Problem
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -43,10 +43,10 @@ class MonteCarloResult:
 
 def _sample_margin(task: tuple) -> tuple[float, dict]:
     problem, design, pct, seed = task
-    from fsf_opt.perturb import sample_scalings, scaled_problem
+    from fsf_opt.fractional.design import ideal_loop_matrix
+    from fsf_opt.model.perturb import sample_scalings, scaled_problem
 
     from . import eigen_test
-    from .design import ideal_loop_matrix
 
     scaling = sample_scalings(problem, pct, 1, seed)[0]
     A, m = ideal_loop_matrix(scaled_problem(problem, scaling), design)
@@ -60,8 +60,8 @@ def monte_carlo_robustness(problem: Problem, design: Design, pct: float, *, samp
                            progress=None) -> MonteCarloResult:
     """Eigen test of the ideal loop at ``samples`` random scalings (see module docstring)."""
     from fsf_opt._errors import InputError
-    from fsf_opt.perturb import polytope_vertices
-    from fsf_opt.sweep import run_sweep, task_seeds
+    from fsf_opt.model.perturb import polytope_vertices
+    from fsf_opt.optimise.sweep import run_sweep, task_seeds
 
     polytope_vertices(problem, pct)  # validates pct
     if not isinstance(samples, int) or samples < 1:

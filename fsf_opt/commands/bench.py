@@ -1,0 +1,240 @@
+"""``fsf-opt bench``: thesis transform vs optimised design vs full-state LQR, side by side.
+
+One row per problem and method (``lqr``, ``reduced`` where the problem defines a
+reduced-state sensor set, ``transform``, ``nlp``): channels and sensors, the
+realised-loop ``J / J_lqr``, the ideal- and realised-loop verdicts and margins on
+the full model, the worst unstable mode, and the design and certification wall
+times.  Written as ``bench.md``, ``bench.csv``, ``bench.json`` and ``bench.png``.
+
+``--scale`` measures design and certification time against model size on the
+structure families (``cantilever_beam:N``, ``pad_chain:N``) and fits the empirical
+growth exponent ``t ~ size^k`` (``scale.*`` files).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import io
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fsf_opt._errors import FsfError
+from fsf_opt._io import to_jsonable, write_atomic, write_json
+from fsf_opt.commands._progress import ProgressBar
+
+DEFAULT_PROBLEMS = ("two_dof", "two_dof_viscoelastic", "abe_beam")
+METHODS = ("lqr", "reduced", "transform", "nlp")
+COLUMNS = ("problem", "method", "sensors", "channels", "ratio", "ideal", "ideal_margin_rad",
+           "realised", "realised_decay", "worst_mode", "design_s", "certify_s", "note")
+
+
+def applicable_methods(problem) -> list[str]:
+    """The methods that apply to a problem (``reduced`` needs ``baseline.reduced_sensors``)."""
+    return [m for m in METHODS if m != "reduced" or problem.baseline.get("reduced_sensors")]
+
+
+def bench_row(problem, method: str) -> tuple[dict, object | None]:
+    """Design with ``method`` and certify both loops; failures become rows, not crashes.
+
+    Returns the row and the design (``None`` if the design failed)."""
+    from fsf_opt.optimise.methods import make_design
+    from verification.design import certify_design
+
+    row: dict = {"problem": problem.name, "method": method}
+    t0 = time.perf_counter()
+    try:
+        design = make_design(problem, method)
+    except FsfError as exc:
+        row.update(design_s=time.perf_counter() - t0, note=f"design failed: {exc}")
+        return row, None
+    t1 = time.perf_counter()
+    cert = certify_design(problem, design, loop="both")
+    t2 = time.perf_counter()
+    ideal, real = cert.loops["ideal"], cert.loops["realised"]
+    modes = [dict(m, loop=k) for k, ms in cert.unstable_modes.items() for m in ms]
+    worst = max(modes, key=lambda m: m["growth_rate"]) if modes else None
+    reg = real.details.get("regional", {}).get("decay_rate", {})
+    row.update(
+        sensors=len({c.dof for c in design.channels}),
+        channels=" ".join(f"{c.dof}:{c.order}" for c in design.channels),
+        ratio=design.objective.get("ratio"),
+        ideal=ideal.verdict, ideal_margin_rad=ideal.margin_rad,
+        realised=real.verdict, realised_decay=reg.get("eigen") if isinstance(reg, dict) else None,
+        worst_mode=(f"{worst['loop']}: s={worst['s_real']:+.3g}{worst['s_imag']:+.5g}i "
+                    f"(FE mode {worst['nearest_fe_mode']})") if worst else "",
+        design_s=t1 - t0, certify_s=t2 - t1,
+        note=_note(design),
+    )
+    row["stable"] = ideal.verdict == "certified" and real.verdict == "certified"
+    return row, design
+
+
+def _note(design) -> str:
+    info = design.info
+    if design.method == "nlp" and isinstance(info.get("integer_only"), dict):
+        r = info["integer_only"].get("ratio")
+        return f"integer channels only: ratio {r:.6g}" if isinstance(r, float) else ""
+    if "retained_modes" in info:
+        return f"retains {info['retained_modes']} modes"
+    return ""
+
+
+def _fmt(v) -> str:
+    if v is None:
+        return ""
+    if isinstance(v, float):
+        if not np.isfinite(v):
+            return "inf"
+        return f"{v:.6g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.3e}"
+    return str(v)
+
+
+def markdown_table(rows: list[dict]) -> str:
+    """The comparison table in Markdown."""
+    head = ["problem", "method", "sensors", "J/J_lqr", "ideal loop", "margin (rad)",
+            "realised loop", "decay (1/s)", "worst unstable mode", "design (s)", "certify (s)"]
+    keys = ["problem", "method", "sensors", "ratio", "ideal", "ideal_margin_rad", "realised",
+            "realised_decay", "worst_mode", "design_s", "certify_s"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        lines.append("| " + " | ".join(_fmt(r.get(k)) for k in keys) + " |")
+    notes = [f"- {r['problem']} / {r['method']}: {r['note']}" for r in rows if r.get("note")]
+    chans = [f"- {r['problem']} / {r['method']}: `{r['channels']}`" for r in rows
+             if r.get("channels") and r["method"] != "lqr"]
+    return "\n".join(lines + ["", "Channels:", *chans, "", "Notes:", *notes]) + "\n"
+
+
+def _csv(rows: list[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=COLUMNS, extrasaction="ignore")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: _fmt(r.get(k)) for k in COLUMNS})
+    return buf.getvalue()
+
+
+def bench_plot(rows: list[dict], path: Path) -> Path:
+    """Bar chart of the excess cost ``J/J_lqr - 1`` per problem and method (log scale).
+
+    Full-state LQR is the reference (excess 0) and is not drawn; a design whose
+    ideal or realised loop is not certified is marked "unstable" instead of a bar.
+    """
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    shown = [m for m in METHODS if m != "lqr"]
+    probs = list(dict.fromkeys(r["problem"] for r in rows))
+    fig = Figure(figsize=(9, 4.2), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    width = 0.8 / len(shown)
+    floor = 1e-7
+    colors = {"reduced": "tab:orange", "transform": "tab:green", "nlp": "tab:blue"}
+    for j, m in enumerate(shown):
+        xs, ys = [], []
+        for i, p in enumerate(probs):
+            r = next((r for r in rows if r["problem"] == p and r["method"] == m), None)
+            if r is None:
+                continue
+            x = i + (j - (len(shown) - 1) / 2) * width
+            ratio = r.get("ratio")
+            if not r.get("stable") or ratio is None or not np.isfinite(ratio):
+                ax.text(x, floor * 1.5, "unstable" if r.get("ideal") else "failed",
+                        rotation=90, ha="center", va="bottom", fontsize=8, color="r")
+                continue
+            xs.append(x)
+            ys.append(max(ratio - 1, floor))
+        ax.bar(xs, ys, width, label=m, color=colors.get(m))
+    ax.set_yscale("log")
+    ax.set_ylim(floor, 10)
+    ax.set_xticks(range(len(probs)), probs)
+    ax.set_ylabel("excess cost J/J_lqr - 1 (realised loop)")
+    ax.set_title("fsf-opt bench: excess cost over full-state LQR (lower is better)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return write_atomic(path, buf.getvalue())
+
+
+def run_rows(problems: list[str], *, progress: bool = True, out: Path | None = None
+             ) -> list[dict]:
+    """Every (problem, method) row, with a progress bar; with ``out``, also the
+    time-response plot of each problem's certified designs (``responses_PROBLEM.png``)."""
+    from fsf_opt.model.problem import load_problem
+
+    loaded = [load_problem(p) for p in problems]
+    jobs = [(p, m) for p in loaded for m in applicable_methods(p)]
+    bar = ProgressBar(len(jobs), "bench", enabled=progress)
+    rows = []
+    designs: dict = {}
+    for p, m in jobs:
+        row, design = bench_row(p, m)
+        rows.append(row)
+        if design is not None and row.get("stable"):
+            designs.setdefault(p.name, (p, {}))[1][m] = design
+        bar.step(f"{p.name} {m}")
+    if out is not None:
+        for name, (p, ds) in designs.items():
+            plot = response_plot(p, ds, out / f"responses_{name.replace(':', '_')}.png")
+            for r in rows:
+                if r["problem"] == name:
+                    r["responses_png"] = plot.name
+    return rows
+
+
+def response_plot(problem, designs: dict, path: Path) -> Path:
+    """Realised-loop responses to a unit force impulse at the first actuator, for each
+    certified design, against full-state LQR (displacement, velocity, control effort)."""
+    from fsf_opt.realised.response_plot import plot_responses
+    from fsf_opt.realised.simulate import simulate_structure_realised
+
+    s = problem.structure
+    v0 = np.linalg.solve(s.M, s.D[:, 0])
+    lqr = designs.get("lqr")
+    decay = 1.0
+    if lqr is not None:
+        from fsf_opt.realised.evaluate import realised_loop
+
+        ev = np.linalg.eigvals(realised_loop(problem, lqr.channels).closed(lqr.gain))
+        slow = np.sort(np.abs(ev.real[ev.real < 0]))
+        decay = float(slow[0]) if slow.size else 1.0
+    t = np.linspace(0.0, min(5.0 / decay, 200.0), 1501)
+    results = {m: simulate_structure_realised(problem, d, np.zeros(s.n_dof), v0, t,
+                                              history="rest") for m, d in designs.items()}
+    return plot_responses(results, path, reference="lqr",
+                          title=f"{problem.name}: unit impulse at {s.actuator_labels[0]} "
+                                "(realised loops)")
+
+
+def run_bench(args: argparse.Namespace) -> int:
+    """CLI handler for ``fsf-opt bench``."""
+    out = Path(args.out)
+    if getattr(args, "scale", False):
+        from fsf_opt.commands.scale import run_scale
+
+        return run_scale(args)
+    t0 = time.perf_counter()
+    rows = run_rows(list(args.problems) or list(DEFAULT_PROBLEMS),
+                    progress=not getattr(args, "quiet", False), out=out)
+    wall = time.perf_counter() - t0
+    table = markdown_table(rows)
+    names = " ".join(args.problems) or "(default: " + ", ".join(DEFAULT_PROBLEMS) + ")"
+    header = (f"# fsf-opt bench\n\nCommand: `fsf-opt bench {' '.join(args.problems)}` "
+              f"{'' if args.problems else names}; total wall time {wall:.1f} s.\n\n")
+    write_atomic(out / "bench.md", header + table)
+    write_atomic(out / "bench.csv", _csv(rows))
+    write_json(out / "bench.json", {"rows": rows, "wall_s": wall})
+    bench_plot(rows, out / "bench.png")
+    print(table)
+    print(f"wrote {out / 'bench.md'}, bench.csv, bench.json, bench.png ({wall:.1f} s)")
+    return 0
+
+
+def load_rows(path: str | Path) -> list[dict]:
+    """Rows of a ``bench.json``."""
+    return to_jsonable(json.loads(Path(path).read_text())["rows"])

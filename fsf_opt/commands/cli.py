@@ -1,0 +1,161 @@
+"""The ``fsf-opt`` command line (DESIGN.md, "Interfaces").
+
+``main(argv) -> int``: one subparser per command, each handler returns the exit
+status.  Exit 0 on success, 1 when ``certify`` does not certify (or
+``reproduce`` finds a mismatch), 2 on bad input with a one-line message.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+from fsf_opt._errors import FsfError, InputError
+
+
+def _cmd_problems(args: argparse.Namespace) -> int:
+    from fsf_opt.model.problem import load_problem
+    from problems import shipped_problems
+
+    for name, path in shipped_problems().items():
+        title = name
+        try:
+            title = load_problem(str(path)).title
+        except FsfError as exc:  # a broken shipped file is reported, not hidden
+            title = f"(cannot be read: {exc})"
+        print(f"{name:<24} {title}")
+    return 0
+
+
+def _cmd_reproduce(args: argparse.Namespace) -> int:
+    from fsf_opt.thesis.reproduce import format_table, reproduce
+
+    t0 = time.perf_counter()
+    rows = reproduce()
+    if args.json:
+        print(json.dumps([r.to_dict() for r in rows], indent=1))
+    else:
+        print(format_table(rows))
+        print(f"({time.perf_counter() - t0:.2f} s)")
+    return 0 if all(r.ok is not False for r in rows) else 1
+
+
+def _cmd_figure2(args: argparse.Namespace) -> int:
+    from fsf_opt.thesis.figure2 import plot_figure2
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = plot_figure2(out / "figure2.png")
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_design(args: argparse.Namespace) -> int:
+    from fsf_opt.commands.design import run_design
+
+    return run_design(args)
+
+
+def _cmd_certify(args: argparse.Namespace) -> int:
+    from fsf_opt.commands.certify import run_certify
+
+    return run_certify(args)
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from fsf_opt.commands.bench import run_bench
+
+    return run_bench(args)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (exposed for the README and tests)."""
+    p = argparse.ArgumentParser(prog="fsf-opt", description="Design and verify fractional-order "
+                                "state feedback for flexible and viscoelastic structures.")
+    from fsf_opt import __version__
+
+    p.add_argument("--version", action="version", version=f"fsf-opt {__version__}")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    sp = sub.add_parser("problems", help="list the shipped problems")
+    sp.set_defaults(func=_cmd_problems)
+    sp = sub.add_parser("reproduce", help="every thesis quantity beside the computed value")
+    sp.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
+    sp.set_defaults(func=_cmd_reproduce)
+    sp = sub.add_parser("figure2", help="regenerate thesis Figure 2 (PNG)")
+    sp.add_argument("--out", default=".", help="output directory (default: .)")
+    sp.set_defaults(func=_cmd_figure2)
+    sp = sub.add_parser("design", help="design a gain for a problem, write design.json")
+    sp.add_argument("problem", help="shipped problem name or path to a .toml file")
+    sp.add_argument("--method", default="nlp", choices=["lqr", "reduced", "transform", "nlp"])
+    sp.add_argument("--out", default=None, help="output directory (default: ./out/PROBLEM-METHOD)")
+    sp.add_argument("--budget", type=int, default=None, help="number of sensor DOFs (nlp)")
+    sp.add_argument("--min-margin", type=float, default=0.0,
+                    help="minimum decay rate of the realised loop, 1/s (nlp)")
+    sp.add_argument("--min-ideal-margin", type=float, default=None,
+                    help="minimum ideal-loop angular margin, rad (nlp; default 1e-7)")
+    sp.add_argument("--validate", action="store_true",
+                    help="nlp: also enumerate every sensor subset and report the gap")
+    sp.add_argument("--scheduler", default=None,
+                    help="Dask scheduler for subset sweeps: threads (default), processes, "
+                         "serial, or tcp://HOST:PORT")
+    sp.add_argument("--quiet", action="store_true", help="no progress output")
+    sp.set_defaults(func=_cmd_design)
+    sp = sub.add_parser("certify", help="certify the closed loop of a design.json")
+    sp.add_argument("design", help="path to design.json (or its directory)")
+    sp.add_argument("--loop", default="ideal", choices=["ideal", "realised", "both"])
+    sp.add_argument("--robust", type=float, default=None, metavar="PCT",
+                    help="also check a +-PCT %% polytope of mass, stiffness and K_V")
+    sp.add_argument("--out", default=None, help="output directory (default: next to the design)")
+    sp.add_argument("--problem", default=None, help="override the problem named in the design")
+    sp.add_argument("--samples", type=int, default=200,
+                    help="with --robust: Monte-Carlo samples (default 200)")
+    sp.add_argument("--seed", type=int, default=0, help="with --robust: sample seed (default 0)")
+    sp.add_argument("--scheduler", default=None,
+                    help="Dask scheduler for the samples: threads (default), processes, serial, "
+                         "or a scheduler address tcp://HOST:PORT")
+    sp.set_defaults(func=_cmd_certify)
+    sp = sub.add_parser("bench", help="baseline vs optimised vs full-state LQR table")
+    sp.add_argument("problems", nargs="*", help="problems (default: the thesis problems)")
+    sp.add_argument("--out", default="bench", help="output directory (default: ./bench)")
+    sp.add_argument("--scale", action="store_true",
+                    help="time design and certification against model size on the families")
+    sp.add_argument("--sizes", default=None,
+                    help="with --scale: comma-separated sizes (default: a built-in ladder)")
+    sp.add_argument("--scheduler", default=None,
+                    help="Dask scheduler: threads (default), processes, serial, or an address")
+    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+    sp.set_defaults(func=_cmd_bench)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run the CLI; return the exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # argparse: 0 for --help, 2 for usage errors
+        return int(exc.code or 0)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 0
+    try:
+        from fsf_opt.optimise.selection import blas_threads
+
+        # single-threaded BLAS: 5-20x faster on the 10-400-state matrices fsf-opt solves,
+        # and it leaves the cores to Dask (fsf_opt.optimise.selection.blas_threads)
+        with blas_threads(1):
+            return int(args.func(args))
+    except FsfError as exc:
+        msg = " ".join(str(exc).split())
+        print(f"fsf-opt: error: {msg}", file=sys.stderr)
+        # bad input (or a malformed file) is status 2; a solver failure is status 1
+        return 2 if isinstance(exc, InputError) or not isinstance(exc, RuntimeError) else 1
+    except BrokenPipeError:  # output piped into `head`
+        return 0
+    except KeyboardInterrupt:  # pragma: no cover
+        print("fsf-opt: interrupted", file=sys.stderr)
+        return 130

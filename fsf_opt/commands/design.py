@@ -1,0 +1,48 @@
+"""``fsf-opt design``: run a design method on a problem and write ``design.json``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from fsf_opt.fractional.design import Design
+from fsf_opt.model.problem import Problem, load_problem
+from fsf_opt.optimise.methods import make_design
+
+
+def run_design(args: argparse.Namespace) -> int:
+    """CLI handler: returns 0 on success (errors propagate as FsfError)."""
+    problem = load_problem(args.problem)
+    progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
+    design = make_design(problem, args.method, budget=args.budget,
+                         min_decay=args.min_margin, min_ideal_margin=args.min_ideal_margin,
+                         validate=args.validate, scheduler=args.scheduler, progress=progress)
+    design = design.with_(info=dict(design.info, verification=verification_summary(problem,
+                                                                                   design)))
+    out = Path(args.out) if args.out else Path("out") / f"{problem.name}-{args.method}"
+    path = design.write(out)
+    obj = design.objective
+    chans = ", ".join(str(c) for c in design.channels)
+    print(f"{problem.name}: method {design.method}, {len(design.channels)} channels ({chans})")
+    if obj:
+        print(f"  J = {obj['J']:.6g}, J_lqr = {obj['J_lqr']:.6g}, J/J_lqr = {obj['ratio']:.6g}"
+              + ("" if obj.get("stable", True) else "  (realised loop UNSTABLE: J = inf)"))
+    for name, v in design.info["verification"].items():
+        print(f"  {name} loop: {v['verdict']} (margin {v['margin_rad']:.3g} rad, {v['method']})")
+    val = design.info.get("validation")
+    if isinstance(val, dict) and val.get("gap") is not None:
+        print(f"  exhaustive enumeration: gap J_selected/J_best - 1 = {val['gap']:.3g}")
+    print(f"  wrote {path}")
+    return 0
+
+
+def verification_summary(problem: Problem, design: Design) -> dict:
+    """Ideal- and realised-loop verdicts and margins for the design report (``fsf-opt
+    certify`` writes the full certificate and report)."""
+    from verification.design import certify_design
+
+    cert = certify_design(problem, design, loop="both")
+    return {name: {"verdict": c.verdict, "margin_rad": c.margin_rad, "method": c.method,
+                   "unstable_modes": len(cert.unstable_modes.get(name, []))}
+            for name, c in cert.loops.items()}

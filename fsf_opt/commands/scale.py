@@ -1,0 +1,153 @@
+"""``fsf-opt bench --scale``: time against model size on the structure families.
+
+For each family size the thesis transform is designed (``design_s``), its
+realised-loop index is evaluated (``objective_s``: the Lyapunov equation of the
+design and the CARE of the ``J_lqr`` bound, skipped above
+:data:`MAX_REALISED_STATES`), and its ideal loop is certified on the full model
+(``certify_s``).  The empirical growth exponent ``k`` of ``t ~ n^k`` (``n`` the
+ideal-loop state dimension) is fitted by least squares on the log-log points
+above 0.05 s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fsf_opt._errors import FsfError, InputError
+from fsf_opt._io import write_atomic, write_json
+
+FAMILIES = {"cantilever_beam": (10, 20, 40, 80, 120, 200),
+            "pad_chain": (5, 10, 20, 40, 80, 160, 320, 500)}
+#: Above this many realised-loop states the index evaluation is skipped (CARE cost).
+MAX_REALISED_STATES = 700
+STAGES = ("design_s", "objective_s", "certify_s")
+
+
+def scale_point(family: str, size: int) -> dict:
+    """Time the stages at one size."""
+    from fsf_opt.model.problem import load_problem
+    from fsf_opt.realised.evaluate import objective, realised_loop
+    from fsf_opt.thesis.baseline import transform_baseline
+    from verification.design import certify_design
+
+    p = load_problem(f"{family}:{size}")
+    row: dict = {"family": family, "size": size, "dof": p.structure.n_dof}
+    t0 = time.perf_counter()
+    design = transform_baseline(p).design
+    row["design_s"] = time.perf_counter() - t0
+    n_real = realised_loop(p, design.channels).A.shape[0]
+    row["realised_states"] = n_real
+    if n_real <= MAX_REALISED_STATES:
+        t0 = time.perf_counter()
+        row["ratio"] = objective(p, design)["ratio"]
+        row["objective_s"] = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    cert = certify_design(p, design, loop="ideal")
+    row["certify_s"] = time.perf_counter() - t0
+    row["ideal_states"] = int(cert.loops["ideal"].eigenvalues.size)
+    row["ideal"] = cert.verdict
+    row["method"] = cert.loops["ideal"].method
+    return row
+
+
+def growth_exponent(ns: list[float], ts: list[float]) -> float | None:
+    """Least-squares slope of ``log t`` against ``log n`` over points with ``t > 0.05``."""
+    pts = [(n, t) for n, t in zip(ns, ts, strict=True) if t is not None and t > 0.05]
+    if len(pts) < 2:
+        return None
+    x, y = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+    return float(np.polyfit(x, y, 1)[0])
+
+
+def _fit(rows: list[dict], family: str, stage: str) -> float | None:
+    """Growth exponent of one stage; for ``certify_s`` only over the sizes decided by the
+    same method as the largest one (small loops use the generic SDP, large ones the modal
+    blocks: mixing them would fit two algorithms)."""
+    rs = [r for r in rows if r["family"] == family and r.get(stage) is not None]
+    if stage == "certify_s" and rs:
+        rs = [r for r in rs if r.get("method") == rs[-1].get("method")]
+    return growth_exponent([r["ideal_states"] for r in rs], [r[stage] for r in rs])
+
+
+def _plot(rows: list[dict], path: Path) -> Path:
+    import io
+
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(8, 4.5), dpi=110)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
+    styles = {"design_s": "o-", "objective_s": "s--", "certify_s": "^-"}
+    for fam in dict.fromkeys(r["family"] for r in rows):
+        rs = [r for r in rows if r["family"] == fam]
+        for st in STAGES:
+            pts = [(r["ideal_states"], r[st]) for r in rs if r.get(st) is not None]
+            if pts:
+                ax.loglog(*zip(*pts, strict=True), styles[st], label=f"{fam}: {st[:-2]}")
+    ax.set_xlabel("ideal-loop states (2 n N)")
+    ax.set_ylabel("wall time (s)")
+    ax.set_title("fsf-opt scale: thesis transform design, index, ideal-loop certificate")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png")
+    return write_atomic(path, buf.getvalue())
+
+
+def run_scale(args: argparse.Namespace) -> int:
+    """CLI handler for ``fsf-opt bench --scale``."""
+    from fsf_opt.commands._progress import ProgressBar
+
+    fams = list(args.problems) or list(FAMILIES)
+    for f in fams:
+        if f not in FAMILIES:
+            raise InputError(f"--scale takes the families {', '.join(FAMILIES)}; got {f!r}")
+    sizes = None
+    if args.sizes:
+        try:
+            sizes = tuple(int(s) for s in args.sizes.split(","))
+        except ValueError:
+            raise InputError(f"`--sizes` must be comma-separated integers; got "
+                             f"{args.sizes!r}") from None
+    jobs = [(f, n) for f in fams for n in (sizes or FAMILIES[f])]
+    bar = ProgressBar(len(jobs), "scale", enabled=not getattr(args, "quiet", False))
+    rows = []
+    for f, n in jobs:
+        try:
+            rows.append(scale_point(f, n))
+        except FsfError as exc:
+            rows.append({"family": f, "size": n, "note": f"failed: {exc}"})
+        bar.step(f"{f}:{n}")
+    fits = {f: {st: _fit(rows, f, st) for st in STAGES} for f in fams}
+    out = Path(args.out)
+    lines = ["| family | size | DOF | ideal states | realised states | design (s) | index (s) | "
+             "certify (s) | ideal verdict | decided by |", "|" + "---|" * 10]
+    for r in rows:
+        lines.append("| " + " | ".join(str(x) for x in (
+            r["family"], r["size"], r.get("dof", ""), r.get("ideal_states", ""),
+            r.get("realised_states", ""), _t(r.get("design_s")), _t(r.get("objective_s")),
+            _t(r.get("certify_s")), r.get("ideal", r.get("note", "")), r.get("method", ""))) + " |")
+    lines += ["", "Empirical growth exponents k (t ~ n^k, n = ideal-loop states):", ""]
+    for f, d in fits.items():
+        lines.append(f"- {f}: " + ", ".join(f"{st[:-2]} {_k(k)}" for st, k in d.items()))
+    text = "\n".join(lines) + "\n"
+    write_atomic(out / "scale.md", "# fsf-opt scale\n\n" + text)
+    write_json(out / "scale.json", {"rows": rows, "growth_exponents": fits})
+    _plot(rows, out / "scale.png")
+    print(text)
+    print(f"wrote {out / 'scale.md'}, scale.json, scale.png")
+    return 0
+
+
+def _t(v) -> str:
+    return "" if v is None else f"{v:.3g}"
+
+
+def _k(k) -> str:
+    return "n/a" if k is None else f"{k:.2f}"

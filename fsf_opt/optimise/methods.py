@@ -1,0 +1,55 @@
+"""Every design method behind one call: ``make_design(problem, method)``.
+
+``lqr``, ``reduced`` and ``transform`` are the thesis baselines
+(:mod:`fsf_opt.thesis.baseline`); ``nlp`` is the optimised design
+(:mod:`fsf_opt.optimise.design_search`).  The closed-loop objective on the realised
+loop (:mod:`fsf_opt.realised.evaluate`) is filled in for all of them.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+from fsf_opt.fractional.design import Design
+from fsf_opt.model.problem import Problem
+
+
+def make_design(problem: Problem, method: str, *, budget: int | None = None,
+                min_decay: float = 0.0, min_ideal_margin: float | None = None,
+                validate: bool = False, scheduler: str | None = None,
+                progress=None) -> Design:
+    """Design with ``method`` (``lqr``, ``reduced``, ``transform`` or ``nlp``), with the
+    closed-loop objective on the realised loop filled in."""
+    from fsf_opt.thesis.baseline import BASELINES
+
+    t0 = time.perf_counter()
+    if method in BASELINES:
+        design = BASELINES[method](problem).design
+    else:
+        from fsf_opt.optimise.design_search import optimise_design
+
+        design = optimise_design(problem, budget=budget, min_decay=min_decay,
+                                 min_ideal_margin=min_ideal_margin, validate=validate,
+                                 scheduler=scheduler, progress=progress)
+    design = _with_objective(problem, design).with_(problem=problem_reference(problem))
+    solver = dict(design.solver)
+    solver.setdefault("wall_s", time.perf_counter() - t0)
+    solver["total_wall_s"] = time.perf_counter() - t0
+    return design.with_(solver=solver)
+
+
+def problem_reference(problem: Problem) -> str:
+    """How a design names its problem: the shipped name, or the file's absolute path."""
+    from problems import PROBLEM_DIR
+
+    path = Path(problem.path).resolve() if problem.path else None
+    if path is None or path.parent == PROBLEM_DIR:
+        return problem.name
+    return str(path)
+
+
+def _with_objective(problem: Problem, design: Design) -> Design:
+    from fsf_opt.realised.evaluate import objective
+
+    return design.with_(objective=objective(problem, design))

@@ -1,0 +1,93 @@
+"""Closed-loop performance of a design on the realised loop (DESIGN.md).
+
+``J = E int (x'Qx + u'Ru) dt`` with ``x(0) ~ (0, X0)``, evaluated on the realised
+loop (plant plus Oustaloup channel filters, filters at rest at ``t = 0``) by a
+Lyapunov equation; ``J_lqr = trace(S X0)`` is the full-state LQR bound on the same
+realised plant, so ``J / J_lqr >= 1`` for every design.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fsf_opt.fractional.design import Design
+from fsf_opt.model.problem import Problem, initial_covariance
+from fsf_opt.realised.plant import Plant, realised_plant
+
+
+@dataclass(frozen=True, kw_only=True)
+class RealisedLoop:
+    """Augmented plant ``[x; xf]`` with output ``y`` (one row per channel)."""
+
+    A: np.ndarray
+    B: np.ndarray
+    C: np.ndarray
+    Q: np.ndarray
+    X0: np.ndarray
+    R: np.ndarray
+    plant: Plant
+
+    def closed(self, gain: np.ndarray) -> np.ndarray:
+        """``A - B G* C`` for ``u = -G* y``."""
+        return self.A - self.B @ gain @ self.C
+
+
+def realised_loop(problem: Problem, channels) -> RealisedLoop:
+    """The realised plant augmented with the filters of ``channels``."""
+    from fsf_opt.realised.realisation import realise_channels
+
+    plant = realised_plant(problem)
+    Cd, Cv = plant.measurement_rows(problem, channels)
+    aug = realise_channels(plant.A, plant.B, Cd, Cv, [float(c.order) for c in channels],
+                           band=problem.band, sections=problem.sections)
+    Q = plant.weight(problem.Q)
+    X0 = plant.covariance(initial_covariance(problem))
+    return RealisedLoop(A=np.array(aug.A), B=np.array(aug.B), C=np.array(aug.C),
+                        Q=aug.embed(Q, "Q"), X0=aug.embed(X0, "X0"), R=problem.R, plant=plant)
+
+
+_LQR_CACHE: dict[int, tuple[Problem, float]] = {}
+
+
+def lqr_bound(problem: Problem) -> float:
+    """``J_lqr = trace(S X0)`` of full-state LQR on the realised plant.
+
+    Cached per problem object (the CARE is not solved twice for one problem).
+    """
+    hit = _LQR_CACHE.get(id(problem))
+    if hit is not None and hit[0] is problem:
+        return hit[1]
+    from fsf_opt.realised.performance import lqr_cost
+    from fsf_opt.thesis.lqr import newton_start
+
+    plant = realised_plant(problem)
+    J = float(lqr_cost(plant.A, plant.B, plant.weight(problem.Q), problem.R,
+                       plant.covariance(initial_covariance(problem)),
+                       G0=newton_start(plant.A, plant.B, plant.N)).J)
+    if len(_LQR_CACHE) > 64:
+        _LQR_CACHE.clear()
+    _LQR_CACHE[id(problem)] = (problem, J)
+    return J
+
+
+def objective(problem: Problem, design: Design) -> dict:
+    """``{"J", "J_lqr", "ratio", "stable", "max_real_eig", "n_states", ...}``."""
+    from fsf_opt.realised.performance import closed_loop_cost
+
+    loop = realised_loop(problem, design.channels)
+    cost = closed_loop_cost(loop.A, loop.B, loop.C, design.gain, loop.Q, loop.R, loop.X0)
+    J_lqr = lqr_bound(problem)
+    return {
+        "J": float(cost.J),
+        "J_lqr": J_lqr,
+        "ratio": float(cost.J / J_lqr),
+        "stable": bool(cost.stable),
+        "max_real_eig": float(cost.max_real_eig),
+        "n_states": int(loop.A.shape[0]),
+        "lyap_cond": float(cost.lyap_cond),
+        "band": list(problem.band),
+        "sections": problem.sections,
+        "X0": problem.X0_spec if isinstance(problem.X0_spec, str) else dict(problem.X0_spec),
+    }

@@ -1,0 +1,134 @@
+"""The realised plant: the structure as an ordinary LTI system (DESIGN.md, "realised loop").
+
+The plant is built in **energy-normalised modal coordinates**: with mass-normalised
+modes ``Phi`` (``Phi' M Phi = I``, ``Phi' K Phi = Omega^2``) the physical state is
+``x = [w; w'] = T xi`` with ``T = blkdiag(Phi Omega^-1, Phi)``, so that
+``xi' Q xi = x' blkdiag(K, M) x`` has ``Q_xi = I`` and every mode carries its energy
+on the same scale.  The similarity leaves every cost and eigenvalue unchanged but
+makes the Lyapunov equations of the index solvable in floating point: on the ABE
+beam with ``X0 = I`` the Hewer-Kenney condition number of the LQR-loop Lyapunov
+equation drops from 9e19 (physical coordinates, where the computed ``J`` was 24 %
+off ``trace(S X0)``) to 2.6e5 (``J`` agrees with ``trace(S X0)`` to 1e-11).
+
+A viscoelastic term ``K_V D^b w`` (thesis Eq 68) is realised with the same
+band-limited Oustaloup filters as the channels: ``D^b`` of each DOF that ``K_V``
+couples (of the displacement for ``b < 1``, of the velocity for ``1 < b < 2``),
+fed back into the equations of motion; those filter states follow the ``2N``
+modal ones.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from fsf_opt.fractional.expanded import Channel
+from fsf_opt.model.normal_modes import modal_basis
+from fsf_opt.model.problem import Problem
+
+
+@dataclass(frozen=True, kw_only=True)
+class Plant:
+    """``xi' = A xi + B u`` of a problem in modal coordinates, with ``x = T xi``.
+
+    Attributes
+    ----------
+    A, B
+        Realised plant matrices (modal coordinates).
+    N
+        DOFs; ``xi[:2N]`` are the modal states, ``xi[2N:]`` the viscoelastic filter states.
+    T, T_inv
+        ``[w; w'] = T xi[:2N]`` and its exact inverse.
+    n_visco
+        Number of states realising ``K_V D^b w``.
+    """
+
+    A: np.ndarray
+    B: np.ndarray
+    N: int
+    T: np.ndarray
+    T_inv: np.ndarray
+    n_visco: int = 0
+
+    @property
+    def n(self) -> int:
+        """State dimension."""
+        return self.A.shape[0]
+
+    def weight(self, Q: np.ndarray) -> np.ndarray:
+        """A weight ``Q`` on ``x = [w; w']`` in plant coordinates, ``blkdiag(T'QT, 0)``."""
+        return self._pad(self.T.T @ Q @ self.T)
+
+    def covariance(self, X0: np.ndarray) -> np.ndarray:
+        """A covariance ``X0`` of ``x(0)`` in plant coordinates, ``blkdiag(T^-1 X0 T^-T, 0)``."""
+        return self._pad(self.T_inv @ X0 @ self.T_inv.T)
+
+    def _pad(self, X: np.ndarray) -> np.ndarray:
+        out = np.zeros((self.n, self.n))
+        out[: 2 * self.N, : 2 * self.N] = 0.5 * (X + X.T)
+        return out
+
+    def to_physical(self, xi: np.ndarray) -> np.ndarray:
+        """``[w; w']`` from plant states (rows of ``xi`` are states)."""
+        return self.T @ xi[: 2 * self.N]
+
+    def measurement_rows(self, problem: Problem, channels: Sequence[Channel]
+                         ) -> tuple[np.ndarray, np.ndarray]:
+        """Rows of ``xi`` giving each channel DOF's displacement and velocity."""
+        idx = [problem.structure.dof_index(c.dof) for c in channels]
+        Cd = np.zeros((len(idx), self.n))
+        Cv = np.zeros((len(idx), self.n))
+        Cd[:, : 2 * self.N] = self.T[idx]
+        Cv[:, : 2 * self.N] = self.T[[self.N + j for j in idx]]
+        return Cd, Cv
+
+
+def realised_plant(problem: Problem) -> Plant:
+    """The problem's structure as an LTI plant in modal coordinates (viscoelastic term
+    realised)."""
+    s = problem.structure
+    N = s.n_dof
+    phi, sigma = modal_basis(problem)
+    PhiT_M = phi.T @ s.M                     # = Phi^-1
+    disp = phi / sigma                        # w = disp @ a
+    T = np.zeros((2 * N, 2 * N))
+    T[:N, :N] = disp
+    T[N:, N:] = phi
+    T_inv = np.zeros((2 * N, 2 * N))
+    T_inv[:N, :N] = sigma[:, None] * PhiT_M
+    T_inv[N:, N:] = PhiT_M
+    # a' = sigma q' = sigma b ; b' = q'' = -Omega^2 q - Phi'C Phi b + Phi' D u
+    lam = np.diag(phi.T @ s.K @ phi)
+    A = np.zeros((2 * N, 2 * N))
+    A[:N, N:] = np.diag(sigma)
+    A[N:, :N] = -np.diag(lam / sigma)
+    A[N:, N:] = -(phi.T @ s.C @ phi)
+    B = np.vstack([np.zeros((N, s.n_inputs)), phi.T @ s.D])
+    if not s.is_viscoelastic:
+        return Plant(A=A, B=B, N=N, T=T, T_inv=T_inv)
+    from fsf_opt.realised.realisation import DISPLACEMENT, channel_filter
+
+    dofs = np.flatnonzero(np.any(s.K_V != 0, axis=0))
+    f = channel_filter(float(s.b), band=problem.band, sections=problem.sections)
+    nf = f.n_states
+    n = 2 * N + nf * dofs.size
+    Aa = np.zeros((n, n))
+    Aa[: 2 * N, : 2 * N] = A
+    Ba = np.zeros((n, B.shape[1]))
+    Ba[: 2 * N] = B
+    PhiT_KV = phi.T @ s.K_V
+    for k, j in enumerate(dofs):
+        i0 = 2 * N + k * nf
+        src = np.zeros(2 * N)             # the filter input w_j (or w_j') in modal states
+        if f.input == DISPLACEMENT:
+            src[:N] = disp[j]
+        else:
+            src[N:] = phi[j]
+        Aa[i0:i0 + nf, i0:i0 + nf] = f.A
+        Aa[i0:i0 + nf, : 2 * N] += np.outer(f.B[:, 0], src)
+        # realised D^b w_j = C xf + D * input enters b' = ... - Phi' K_V[:, j] D^b w_j
+        Aa[N:2 * N, i0:i0 + nf] -= np.outer(PhiT_KV[:, j], f.C[0])
+        Aa[N:2 * N, : 2 * N] -= f.D[0, 0] * np.outer(PhiT_KV[:, j], src)
+    return Plant(A=Aa, B=Ba, N=N, T=T, T_inv=T_inv, n_visco=nf * dofs.size)

@@ -1,0 +1,160 @@
+"""Second-order state space and the linear quadratic regulator (thesis Eq 1-8, 51-54).
+
+``x = [w; w']``, ``x' = A x + B u`` with
+``A = [[0, I], [-M^-1 K, -M^-1 C]]`` and ``B = [[0], [M^-1 D]]`` (thesis Eq 53-54,
+82-83).  The LQR gain ``G = R^-1 B^T S`` solves the CARE (thesis Eq 5-6).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from fsf_opt._errors import InputError, NotStabilisableError
+from fsf_opt._validate import (
+    as_matrix,
+    check_positive_definite,
+    check_positive_semidefinite,
+    check_square,
+    check_symmetric,
+)
+
+
+def state_space(M: np.ndarray, K: np.ndarray, D: np.ndarray,
+                C: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``(A, B)`` of ``M w'' + C w' + K w = D u`` with ``x = [w; w']`` (thesis Eq 53-54)."""
+    M = as_matrix(M, "M")
+    N = check_square(M, "M")
+    K = as_matrix(K, "K", shape=(N, N))
+    D = as_matrix(D, "D")
+    if D.shape[0] != N:
+        raise InputError(f"`D` must have {N} rows; got shape {D.shape}")
+    C = np.zeros((N, N)) if C is None else as_matrix(C, "C", shape=(N, N))
+    Minv = np.linalg.solve(M, np.eye(N))
+    A = np.block([[np.zeros((N, N)), np.eye(N)], [-Minv @ K, -Minv @ C]])
+    B = np.vstack([np.zeros((N, D.shape[1])), Minv @ D])
+    return A, B
+
+
+@dataclass(frozen=True, kw_only=True)
+class LqrResult:
+    """LQR solution: gain ``G`` (``u = -G x``), Riccati solution ``S``, closed-loop poles."""
+
+    G: np.ndarray
+    S: np.ndarray
+    poles: np.ndarray
+
+
+def care_newton(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, G0: np.ndarray,
+                *, tol: float = 1e-12, max_iter: int = 60) -> np.ndarray:
+    """Stabilising CARE solution by Newton-Kleinman iteration from a stabilising ``G0``.
+
+    ``(A - B G_k)' S_k + S_k (A - B G_k) + Q + G_k' R G_k = 0``,
+    ``G_{k+1} = R^-1 B' S_k`` (Kleinman 1968): monotone, quadratically convergent,
+    one Lyapunov solve per step.  Used when the Schur-method CARE solver cannot
+    reorder the Hamiltonian pencil, as for FE models whose frequencies span five
+    decades (a 50-element beam: 12 to 1.8e6 rad/s).
+
+    Raises
+    ------
+    NotStabilisableError
+        If ``A - B G0`` is not Hurwitz or the iteration does not converge.
+    """
+    from scipy.linalg import solve_continuous_lyapunov
+
+    G = np.asarray(G0, dtype=float)
+    if np.max(np.linalg.eigvals(A - B @ G).real) >= 0:
+        raise NotStabilisableError("Newton-Kleinman CARE needs a stabilising initial gain")
+    S_old = None
+    for _ in range(max_iter):
+        Acl = A - B @ G
+        S = solve_continuous_lyapunov(Acl.T, -(Q + G.T @ R @ G))
+        S = 0.5 * (S + S.T)
+        G = np.linalg.solve(R, B.T @ S)
+        if S_old is not None and np.linalg.norm(S - S_old) <= tol * np.linalg.norm(S):
+            return S
+        S_old = S
+    raise NotStabilisableError("Newton-Kleinman CARE iteration did not converge in "
+                               f"{max_iter} steps")
+
+
+def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
+               G0: np.ndarray | None = None) -> np.ndarray:
+    """Stabilising CARE solution (symmetrised): Schur method, then Newton-Kleinman from
+    ``G0`` if the Schur method fails and ``G0`` is given (:func:`care_newton`).
+
+    Raises
+    ------
+    NotStabilisableError
+        When neither succeeds.
+    """
+    from scipy.linalg import solve_continuous_are
+
+    try:
+        S = solve_continuous_are(A, B, Q, R)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        if G0 is None:
+            raise NotStabilisableError(
+                f"LQR failed: the CARE has no stabilising solution ({exc}); check that every "
+                "unstable or undamped mode is reached by an actuator and weighted in Q"
+            ) from None
+        S = care_newton(A, B, Q, R, G0)
+    return 0.5 * (S + S.T)
+
+
+def lqr(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, *,
+        G0: np.ndarray | None = None) -> LqrResult:
+    """Solve the CARE ``A^T S + S A - S B R^-1 B^T S + Q = 0`` and ``G = R^-1 B^T S``.
+
+    ``G0``, a stabilising gain, enables the Newton-Kleinman fallback
+    (:func:`care_newton`) when the Schur-method solver fails.
+
+    Raises
+    ------
+    InputError
+        Wrong shapes, ``Q`` not symmetric PSD or ``R`` not symmetric PD.
+    NotStabilisableError
+        When the CARE has no stabilising solution (``(A, B)`` not stabilisable or
+        ``(Q, A)`` not detectable on the imaginary axis).
+    """
+
+    A = as_matrix(A, "A")
+    n = check_square(A, "A")
+    B = as_matrix(B, "B")
+    if B.shape[0] != n:
+        raise InputError(f"Incompatible dimensions of B matrix; expected ({n}, m) but found "
+                         f"{B.shape}")
+    m = B.shape[1]
+    Q = check_symmetric(as_matrix(Q, "Q", shape=(n, n)), "Q", rtol=1e-8)
+    check_positive_semidefinite(Q, "Q")
+    R = check_symmetric(as_matrix(R, "R", shape=(m, m)), "R", rtol=1e-8)
+    check_positive_definite(R, "R")
+    S = solve_care(A, B, Q, R, G0)
+    G = np.linalg.solve(R, B.T @ S)
+    poles = np.linalg.eigvals(A - B @ G)
+    scale = max(1.0, float(np.linalg.norm(A, 2)))
+    if not np.all(np.isfinite(S)) or np.max(poles.real) >= -1e-13 * scale:
+        raise NotStabilisableError(
+            f"LQR failed: closed-loop pole with Re = {np.max(poles.real):.3e} >= 0; the pair "
+            "(A, B) is not stabilisable or (Q, A) not detectable"
+        )
+    return LqrResult(G=G, S=S, poles=poles)
+
+
+def collocated_rate_gain(B_xi: np.ndarray, N: int) -> np.ndarray:
+    """Collocated rate feedback ``u = -c B_v' q'`` in modal coordinates: stabilising for a
+    structure whose every mode the actuators reach (the Newton-Kleinman start)."""
+    Bv = B_xi[N:2 * N]
+    G0 = np.zeros((B_xi.shape[1], B_xi.shape[0]))
+    G0[:, N:2 * N] = Bv.T / max(float(np.linalg.norm(Bv, 2)) ** 2, 1e-300)
+    return G0
+
+
+def newton_start(A_xi: np.ndarray, B_xi: np.ndarray, N: int) -> np.ndarray | None:
+    """A stabilising start for Newton-Kleinman: zero if the plant is already stable
+    (inherent damping), else collocated rate feedback; ``None`` if neither is."""
+    for G0 in (np.zeros((B_xi.shape[1], A_xi.shape[0])), collocated_rate_gain(B_xi, N)):
+        if np.max(np.linalg.eigvals(A_xi - B_xi @ G0).real) < 0:
+            return G0
+    return None
