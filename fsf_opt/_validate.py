@@ -138,25 +138,33 @@ def check_positive(value: Any, name: str, *, upper: float | None = None) -> floa
     return v
 
 
-def check_order(order: Any, *, low: float = 0.0, high: float = 2.0) -> float:
-    """Return the commensurate order as a float in the open interval ``(low, high)``.
+def check_interval(value: Any, name: str, *, low: float = -np.inf, high: float = np.inf,
+                   low_open: bool = False, high_open: bool = False) -> float:
+    """Return ``value`` as a finite float in the interval from ``low`` to ``high``.
 
     Raises
     ------
     InputError
-        If ``order`` is not a real number with ``low < order < high``.
+        Naming ``name`` and the interval, if ``value`` is not a real number (booleans
+        are refused) or lies outside it.
     """
-    if isinstance(order, bool):
-        raise InputError(f"`order` must be a real number in ({low:g}, {high:g}); got {order!r}")
+    span = f"{'(' if low_open else '['}{low:g}, {high:g}{')' if high_open else ']'}"
     try:
-        value = float(order)
-    except (TypeError, ValueError) as exc:
-        raise InputError(
-            f"`order` must be a real number in ({low:g}, {high:g}); got {order!r}"
-        ) from exc
-    if not (low < value < high):
-        raise InputError(f"`order` must lie in ({low:g}, {high:g}); got {value!r}")
-    return value
+        if isinstance(value, bool):
+            raise TypeError
+        x = float(value)
+    except (TypeError, ValueError):
+        raise InputError(f"`{name}` must be a real number in {span}; got {value!r}") from None
+    above = x > low if low_open else x >= low
+    below = x < high if high_open else x <= high
+    if not (np.isfinite(x) and above and below):
+        raise InputError(f"`{name}` must lie in {span}; got {value!r}")
+    return x
+
+
+def check_order(order: Any, *, low: float = 0.0, high: float = 2.0) -> float:
+    """Return the commensurate order as a float in the open interval ``(low, high)``."""
+    return check_interval(order, "order", low=low, high=high, low_open=True, high_open=True)
 
 
 def check_options(options: Mapping[str, Any] | None, name: str = "solver_options") -> dict:

@@ -40,7 +40,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from fsf_opt._errors import InputError
-from fsf_opt._validate import as_square_matrix, check_options, check_positive
+from fsf_opt._validate import as_square_matrix, check_interval, check_options, check_positive
 
 from ._balance import Balanced, balance
 from ._certificate import Certificate
@@ -208,14 +208,8 @@ def certify_lti(
     if decay_rate is not None:
         decay_rate = check_positive(decay_rate, "decay_rate")
     if min_damping is not None:
-        try:
-            min_damping = float(min_damping)
-        except (TypeError, ValueError) as exc:
-            raise InputError(
-                f"`min_damping` must be a number in [0, 1); got {min_damping!r}"
-            ) from exc
-        if not 0 <= min_damping < 1:
-            raise InputError(f"`min_damping` must lie in [0, 1); got {min_damping!r}")
+        min_damping = check_interval(min_damping, "min_damping", low=0.0, high=1.0,
+                                     high_open=True)
     if not isinstance(loop, str) or not loop:
         raise InputError(f"`loop` must be a non-empty string; got {loop!r}")
     n = A.shape[0]

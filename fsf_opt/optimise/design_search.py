@@ -56,6 +56,7 @@ from fractions import Fraction
 import numpy as np
 
 from fsf_opt._errors import FsfError, InputError, SolverError
+from fsf_opt._validate import check_interval
 from fsf_opt.fractional.design import Design
 from fsf_opt.fractional.expanded import Channel
 from fsf_opt.model.orders import base_denominator, format_order, parse_order
@@ -139,12 +140,7 @@ def _check_inputs(problem, budget, min_decay, min_ideal_margin, candidates, orde
     if b > len(cands):
         raise InputError(f"`budget` = {b} exceeds the {len(cands)} candidate DOFs "
                          f"({', '.join(cands)})")
-    try:
-        decay = float(min_decay)
-    except (TypeError, ValueError):
-        raise InputError(f"`min_decay` must be a number; got {min_decay!r}") from None
-    if not (math.isfinite(decay) and decay >= 0):
-        raise InputError(f"`min_decay` must be finite and >= 0; got {min_decay!r}")
+    decay = check_interval(min_decay, "min_decay", low=0.0, high=np.inf, high_open=True)
     extra = list(ords) + ([s.b] if s.b is not None else [])
     m = base_denominator(n, extra)
     margin = None

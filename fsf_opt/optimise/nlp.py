@@ -88,6 +88,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fsf_opt._errors import InputError, SolverError
+from fsf_opt._validate import check_interval
 from fsf_opt.optimise._nlp_problem import NlpProblem
 from fsf_opt.optimise._nlp_runner import SUCCESS_STATUSES, IpoptRunner
 from fsf_opt.optimise._nlp_start import closed_loop_alpha, initial_gain
@@ -302,12 +303,7 @@ def _check_mask(mask: object | None, m: int, p: int) -> np.ndarray:
 def _check_hooks(min_decay, max_restarts, stability_rtol, progress, penalty,
                  constraint) -> float:
     """Validate the scalar options and hooks; return ``min_decay`` as a float."""
-    try:
-        min_decay = float(min_decay)
-    except (TypeError, ValueError):
-        raise InputError(f"`min_decay` must be a number; got {min_decay!r}") from None
-    if not (np.isfinite(min_decay) and min_decay >= 0):
-        raise InputError(f"`min_decay` must be finite and >= 0; got {min_decay!r}")
+    min_decay = check_interval(min_decay, "min_decay", low=0.0, high=np.inf, high_open=True)
     if isinstance(max_restarts, bool) or not isinstance(max_restarts, (int, np.integer)) \
             or max_restarts < 0:
         raise InputError(f"`max_restarts` must be an integer >= 0; got {max_restarts!r}")
