@@ -212,29 +212,33 @@ def certify_lti(
                                      high_open=True)
     if not isinstance(loop, str) or not loop:
         raise InputError(f"`loop` must be a non-empty string; got {loop!r}")
-    n = A.shape[0]
     eig, bal, spec = analyse(A, 1.0)
     attempts: list[dict] = []
     if method != "eigen" and np.any(A) and (eig.stable or method != "auto"):
-        if method in ("auto", "lyapunov"):
-            attempts.append(_lyapunov_attempt(bal, rel))
-        plan: list[tuple[str, str]] = []
-        if method == "sdp" or (method == "auto" and n <= sdp_max_n):
-            plan.append((SDP, "lyapunov"))
-        if method == "modal" or method == "auto":
-            plan.append((MODAL, "sector"))
-        if not (attempts and attempts[-1]["verified"]):
-            attempts += run_attempts(bal, 1.0, plan, rel, opts, spec)
+        attempts = _attempts(bal, spec, method, A.shape[0], sdp_max_n, rel, opts)
     details: dict = {}
     if regional and eig.stable:
         details["regional"] = {
-            "decay_rate": _regional(
-                A, eig.eigenvalues, decay_rate, "decay_rate", rel, opts, sdp_max_n
-            ),
-            "min_damping": _regional(
-                A, eig.eigenvalues, min_damping, "min_damping", rel, opts, sdp_max_n
-            ),
+            name: _regional(A, eig.eigenvalues, bound, name, rel, opts, sdp_max_n)
+            for name, bound in (("decay_rate", decay_rate), ("min_damping", min_damping))
         }
     elif regional:
         details["regional"] = {"reason": "unstable: no regional margins"}
     return assemble(eig, attempts, loop=loop, t0=t0, details=details)
+
+
+def _attempts(bal, spec, method: str, n: int, sdp_max_n: int, rel: float, opts: dict
+              ) -> list[dict]:
+    """The certificate attempts of :func:`certify_lti`: the Lyapunov equation, then an SDP
+    (small ``n``) or the modal blocks, stopping at the first that verifies."""
+    attempts: list[dict] = []
+    if method in ("auto", "lyapunov"):
+        attempts.append(_lyapunov_attempt(bal, rel))
+    plan: list[tuple[str, str]] = []
+    if method == "sdp" or (method == "auto" and n <= sdp_max_n):
+        plan.append((SDP, "lyapunov"))
+    if method in ("modal", "auto"):
+        plan.append((MODAL, "sector"))
+    if not (attempts and attempts[-1]["verified"]):
+        attempts += run_attempts(bal, 1.0, plan, rel, opts, spec)
+    return attempts

@@ -121,25 +121,8 @@ def certify_common(
         For bad matrices, mismatched shapes, an order outside (0, 2), or a bad form.
     """
     t0 = time.perf_counter()
-    q = check_order(order)
-    if isinstance(vertices, np.ndarray) and vertices.ndim == 2:
-        raise InputError("`vertices` must be a sequence of matrices; got a single matrix")
-    try:
-        verts = [as_square_matrix(V, f"vertices[{i}]") for i, V in enumerate(vertices)]
-    except TypeError as exc:
-        raise InputError("`vertices` must be a sequence of square matrices") from exc
-    if not verts:
-        raise InputError("`vertices` must contain at least one matrix")
+    q, verts, form = _check_vertices(vertices, order, form, n_samples)
     n = verts[0].shape[0]
-    for i, V in enumerate(verts):
-        if V.shape != (n, n):
-            raise InputError(f"`vertices[{i}]` must have shape {(n, n)}; got {V.shape}")
-    form = default_form(q) if form is None else form
-    fits = {"smf": q < 1, "lu-chen": q < 1, "sector": q >= 1, "lyapunov": q == 1}
-    if not fits.get(form, False):
-        raise InputError(f"`form` {form!r} does not fit order {q!r}")
-    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 0:
-        raise InputError(f"`n_samples` must be a non-negative integer; got {n_samples!r}")
     rel = check_positive(rel_margin, "rel_margin", upper=1e-2)
     opts = check_options(solver_options)
     smp = _draw_samples(samples, verts, int(n_samples), int(seed))
@@ -157,45 +140,16 @@ def certify_common(
     verified = lmi is not None and lmi.verified
     verdict = verdict_from(stable, verified)
     w = reports[worst]
-    ev_words = f"eigen test at {len(verts)} vertex matrices and {len(smp)} samples"
-    if verdict == "certified":
-        evidence = (
-            f"common {form} LMI certificate for the convex hull of the {len(verts)} given "
-            f"vertex matrices (verified in numpy), plus the {ev_words}"
-        )
-        reason = f"Certified over the convex hull of the vertex matrices: {lmi.reason}."
-        method = COMMON
-    elif verdict == "unstable":
-        evidence = f"{ev_words}: {n_bad} unstable"
-        reason = f"Unstable at {labels[worst]} ({n_bad} of {len(reports)} tested): {w.reason}."
-        method = "eigen test"
-    else:
-        evidence = f"{ev_words}: all stable (sampled evidence, not a certificate)"
-        if lmi is None:
-            why = f"no common SDP attempted (n = {n} > sdp_max_n = {sdp_max_n})"
-        else:
-            why = lmi.reason
-        reason = f"Inconclusive: every tested matrix is eigen-stable, but {why}."
-        method = "eigen test"
+    n_vert, n_smp = len(verts), len(smp)
+    evidence, reason, method = _common_words(verdict, lmi, form, n_vert, n_smp, n_bad,
+                                             labels[worst], w, n, sdp_max_n)
     checks = {
         "eigen_distance_margin_min": w.distance_margin,
         "eigen_margin_rad_min": min(r.margin_rad for r in reports),
     }
     if lmi is not None:
         checks.update(lmi.checks)
-    details = {
-        "evidence": evidence,
-        "n_vertices": len(verts),
-        "n_samples": len(smp),
-        "worst": labels[worst],
-        "vertex_margin_rad": [r.margin_rad for r in reports[: len(verts)]],
-        "vertex_distance_margin": [r.distance_margin for r in reports[: len(verts)]],
-        "sample_distance_margin_min": (
-            min(r.distance_margin for r in reports[len(verts) :]) if smp else None
-        ),
-        "unstable": [labels[i] for i, r in enumerate(reports) if not r.stable],
-        "lmi_method": SDP if lmi is not None else None,
-    }
+    details = _details(evidence, reports, labels, worst, n_vert, lmi)
     X = None
     if verified:
         X = bal.to_original_dual(lmi.X) if form == "lyapunov" else bal.to_original(lmi.X)
@@ -217,3 +171,64 @@ def certify_common(
         details=details,
         X=X,
     )
+
+
+def _check_vertices(vertices, order, form, n_samples) -> tuple[float, list[np.ndarray], str]:
+    """Validated order, vertex matrices (one shape) and LMI form of :func:`certify_common`."""
+    q = check_order(order)
+    if isinstance(vertices, np.ndarray) and vertices.ndim == 2:
+        raise InputError("`vertices` must be a sequence of matrices; got a single matrix")
+    try:
+        verts = [as_square_matrix(V, f"vertices[{i}]") for i, V in enumerate(vertices)]
+    except TypeError as exc:
+        raise InputError("`vertices` must be a sequence of square matrices") from exc
+    if not verts:
+        raise InputError("`vertices` must contain at least one matrix")
+    n = verts[0].shape[0]
+    for i, V in enumerate(verts):
+        if V.shape != (n, n):
+            raise InputError(f"`vertices[{i}]` must have shape {(n, n)}; got {V.shape}")
+    form = default_form(q) if form is None else form
+    fits = {"smf": q < 1, "lu-chen": q < 1, "sector": q >= 1, "lyapunov": q == 1}
+    if not fits.get(form, False):
+        raise InputError(f"`form` {form!r} does not fit order {q!r}")
+    if isinstance(n_samples, bool) or not isinstance(n_samples, (int, np.integer)) or n_samples < 0:
+        raise InputError(f"`n_samples` must be a non-negative integer; got {n_samples!r}")
+    return q, verts, form
+
+
+def _common_words(verdict, lmi, form, n_vert, n_smp, n_bad, worst_label, w, n, sdp_max_n
+                  ) -> tuple[str, str, str]:
+    """``(evidence, reason, method)`` of a common certificate, in plain words."""
+    ev_words = f"eigen test at {n_vert} vertex matrices and {n_smp} samples"
+    if verdict == "certified":
+        evidence = (
+            f"common {form} LMI certificate for the convex hull of the {n_vert} given "
+            f"vertex matrices (verified in numpy), plus the {ev_words}"
+        )
+        return evidence, f"Certified over the convex hull of the vertex matrices: {lmi.reason}.", \
+            COMMON
+    if verdict == "unstable":
+        reason = (f"Unstable at {worst_label} ({n_bad} of {n_vert + n_smp} tested): "
+                  f"{w.reason}.")
+        return f"{ev_words}: {n_bad} unstable", reason, "eigen test"
+    why = (f"no common SDP attempted (n = {n} > sdp_max_n = {sdp_max_n})" if lmi is None
+           else lmi.reason)
+    return (f"{ev_words}: all stable (sampled evidence, not a certificate)",
+            f"Inconclusive: every tested matrix is eigen-stable, but {why}.", "eigen test")
+
+
+def _details(evidence, reports, labels, worst, n_vert, lmi) -> dict:
+    return {
+        "evidence": evidence,
+        "n_vertices": n_vert,
+        "n_samples": len(reports) - n_vert,
+        "worst": labels[worst],
+        "vertex_margin_rad": [r.margin_rad for r in reports[:n_vert]],
+        "vertex_distance_margin": [r.distance_margin for r in reports[:n_vert]],
+        "sample_distance_margin_min": (
+            min(r.distance_margin for r in reports[n_vert:]) if len(reports) > n_vert else None
+        ),
+        "unstable": [labels[i] for i, r in enumerate(reports) if not r.stable],
+        "lmi_method": SDP if lmi is not None else None,
+    }

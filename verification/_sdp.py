@@ -133,14 +133,7 @@ def solve_lmi(
     the returned ``X`` is for those matrices.  Never raises on solver trouble.
     """
     t0 = time.perf_counter()
-    if form not in FORMS:
-        raise InputError(f"`form` must be one of {FORMS}; got {form!r}")
-    if form in ("smf", "lu-chen") and not q < 1:
-        raise InputError(f"form {form!r} needs 0 < order < 1; got order {q!r}")
-    if form == "sector" and not 1 <= q < 2:
-        raise InputError(f"form 'sector' needs 1 <= order < 2; got order {q!r}")
-    if form == "lyapunov" and q != 1:
-        raise InputError(f"form 'lyapunov' needs order 1; got order {q!r}")
+    _check_form(form, q)
     try:
         import cvxpy as cp
     except ImportError as exc:  # pragma: no cover - cvxpy is a dependency
@@ -156,31 +149,10 @@ def solve_lmi(
     status: str | None = None
     checks: dict = {}
     for objective in _ATTEMPTS:
-        try:
-            problem, values = pose(cp, form, q, mats, objective)
-        except Exception as exc:  # a modelling failure is inconclusive too
-            notes.append(f"{objective}: could not pose the problem ({type(exc).__name__}: {exc})")
-            break
-        status, err = _solve(problem, options)
-        if err is not None:
-            notes.append(f"{objective}: the solver raised {err}")
-            continue
-        if status != "optimal":
-            notes.append(f"{objective}: solver status {status!r}")
-            if status in ("infeasible", "unbounded"):
-                break
-            continue
-        try:
-            unknowns = values()
-        except Exception as exc:  # e.g. missing values
-            notes.append(f"{objective}: no solution values ({type(exc).__name__})")
-            continue
-        if not all(np.all(np.isfinite(v)) for v in unknowns.values()):
-            notes.append(f"{objective}: the solution has non-finite entries")
-            continue
-        ok, checks = recheck(form, q, mats, unknowns, rel_margin)
-        checks["attempt"] = objective
-        if ok:
+        outcome = _attempt(cp, form, q, mats, objective, options, rel_margin)
+        status = outcome.get("status", status)
+        checks = outcome.get("checks", checks)
+        if outcome.get("unknowns") is not None:
             return LmiResult(
                 form=form,
                 verified=True,
@@ -193,15 +165,13 @@ def solve_lmi(
                     + (f" on the {objective} attempt, after: " + "; ".join(notes) if notes else "")
                 ),
                 checks=checks,
-                X=certificate_matrix(form, unknowns),
-                unknowns=unknowns,
+                X=certificate_matrix(form, outcome["unknowns"]),
+                unknowns=outcome["unknowns"],
                 wall_s=time.perf_counter() - t0,
             )
-        notes.append(
-            f"{objective}: status optimal but the numpy re-check failed (min eig of X "
-            f"{checks['X_min_eig']:.3g} vs {checks['X_min_eig_threshold']:.3g}, max eig of "
-            f"the LMI {checks['lmi_max_eig']:.3g} vs {checks['lmi_max_eig_threshold']:.3g})"
-        )
+        notes.append(outcome["note"])
+        if outcome.get("final"):
+            break
     return LmiResult(
         form=form,
         verified=False,
@@ -210,3 +180,45 @@ def solve_lmi(
         checks=checks,
         wall_s=time.perf_counter() - t0,
     )
+
+
+def _check_form(form: str, q: float) -> None:
+    if form not in FORMS:
+        raise InputError(f"`form` must be one of {FORMS}; got {form!r}")
+    if form in ("smf", "lu-chen") and not q < 1:
+        raise InputError(f"form {form!r} needs 0 < order < 1; got order {q!r}")
+    if form == "sector" and not 1 <= q < 2:
+        raise InputError(f"form 'sector' needs 1 <= order < 2; got order {q!r}")
+    if form == "lyapunov" and q != 1:
+        raise InputError(f"form 'lyapunov' needs order 1; got order {q!r}")
+
+
+def _attempt(cp, form, q, mats, objective, options, rel_margin) -> dict:
+    """One solve and re-check: ``{"unknowns", "status", "checks"}`` when it verified,
+    else ``{"note", ...}`` with ``final`` set when no later attempt can help."""
+    try:
+        problem, values = pose(cp, form, q, mats, objective)
+    except Exception as exc:  # a modelling failure is inconclusive too
+        return {"note": f"{objective}: could not pose the problem ({type(exc).__name__}: "
+                        f"{exc})", "final": True}
+    status, err = _solve(problem, options)
+    if err is not None:
+        return {"note": f"{objective}: the solver raised {err}", "status": status}
+    if status != "optimal":
+        return {"note": f"{objective}: solver status {status!r}", "status": status,
+                "final": status in ("infeasible", "unbounded")}
+    try:
+        unknowns = values()
+    except Exception as exc:  # e.g. missing values
+        return {"note": f"{objective}: no solution values ({type(exc).__name__})",
+                "status": status}
+    if not all(np.all(np.isfinite(v)) for v in unknowns.values()):
+        return {"note": f"{objective}: the solution has non-finite entries", "status": status}
+    ok, checks = recheck(form, q, mats, unknowns, rel_margin)
+    checks["attempt"] = objective
+    if ok:
+        return {"unknowns": unknowns, "status": status, "checks": checks}
+    return {"status": status, "checks": checks, "note": (
+        f"{objective}: status optimal but the numpy re-check failed (min eig of X "
+        f"{checks['X_min_eig']:.3g} vs {checks['X_min_eig_threshold']:.3g}, max eig of "
+        f"the LMI {checks['lmi_max_eig']:.3g} vs {checks['lmi_max_eig_threshold']:.3g})")}
