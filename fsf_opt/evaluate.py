@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._errors import SolverError
 from .design import Design
 from .plant import Plant, realised_plant
 from .problem import Problem, initial_covariance
@@ -48,13 +49,14 @@ def realised_loop(problem: Problem, channels) -> RealisedLoop:
                         Q=aug.embed(Q, "Q"), X0=aug.embed(X0, "X0"), R=problem.R, plant=plant)
 
 
-_LQR_CACHE: dict[int, tuple[Problem, float]] = {}
+_LQR_CACHE: dict[int, tuple[Problem, float, float]] = {}
 
 
 def lqr_bound(problem: Problem) -> float:
     """``J_lqr = trace(S X0)`` of full-state LQR on the realised plant.
 
-    Cached per problem object (the CARE is not solved twice for one problem).
+    Cached per problem object (the CARE is not solved twice for one problem); its error
+    bound is :func:`lqr_bound_error`.
     """
     hit = _LQR_CACHE.get(id(problem))
     if hit is not None and hit[0] is problem:
@@ -63,25 +65,44 @@ def lqr_bound(problem: Problem) -> float:
     from .performance import lqr_cost
 
     plant = realised_plant(problem)
-    J = float(lqr_cost(plant.A, plant.B, plant.weight(problem.Q), problem.R,
-                       plant.covariance(initial_covariance(problem)),
-                       G0=newton_start(plant.A, plant.B, plant.N)).J)
+    lqr = lqr_cost(plant.A, plant.B, plant.weight(problem.Q), problem.R,
+                   plant.covariance(initial_covariance(problem)),
+                   G0=newton_start(plant.A, plant.B, plant.N))
     if len(_LQR_CACHE) > 64:
         _LQR_CACHE.clear()
-    _LQR_CACHE[id(problem)] = (problem, J)
-    return J
+    _LQR_CACHE[id(problem)] = (problem, float(lqr.J), float(lqr.J_error))
+    return float(lqr.J)
+
+
+def lqr_bound_error(problem: Problem) -> float:
+    """Computed bound on the error of :func:`lqr_bound` (``LqrCost.J_error``)."""
+    lqr_bound(problem)
+    return _LQR_CACHE[id(problem)][2]
 
 
 def objective(problem: Problem, design: Design) -> dict:
-    """``{"J", "J_lqr", "ratio", "stable", "max_real_eig", "n_states", ...}``."""
+    """``{"J", "J_error", "J_lqr", "J_lqr_error", "ratio", "stable", "max_real_eig",
+    "n_states", ...}``; ``J_error``, ``J_lqr_error`` are computed error bounds.
+
+    Raises
+    ------
+    SolverError
+        An index could not be computed to its tolerance, or ``J`` came out below
+        ``J_lqr`` beyond the combined bounds (never returned as a number).
+    """
     from .performance import closed_loop_cost
 
     loop = realised_loop(problem, design.channels)
     cost = closed_loop_cost(loop.A, loop.B, loop.C, design.gain, loop.Q, loop.R, loop.X0)
-    J_lqr = lqr_bound(problem)
+    J_lqr, J_lqr_error = lqr_bound(problem), lqr_bound_error(problem)
+    if cost.stable and cost.J + cost.J_error < J_lqr - J_lqr_error:
+        raise SolverError(f"J = {cost.J:.10g} +- {cost.J_error:.1e} is below J_lqr = "
+                          f"{J_lqr:.10g} +- {J_lqr_error:.1e}: an index solve failed")
     return {
         "J": float(cost.J),
+        "J_error": float(cost.J_error),
         "J_lqr": J_lqr,
+        "J_lqr_error": J_lqr_error,
         "ratio": float(cost.J / J_lqr),
         "stable": bool(cost.stable),
         "max_real_eig": float(cost.max_real_eig),

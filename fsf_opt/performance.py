@@ -22,12 +22,24 @@ using ``trace(dP X0) = -trace((A_cl' dP + dP A_cl) L)`` gives::
 equations share one real Schur form of ``A_cl`` (Bartels-Stewart [3]_): one
 ``O(n^3)`` decomposition, then two quasi-triangular Sylvester solves.
 
-Stability is judged with a scale-aware margin: ``A_cl`` counts as Hurwitz only if
-``max Re eig(A_cl) < -stability_rtol * rho(A_cl)`` with ``rho`` the spectral radius
-(default ``1e-10``; :func:`spectral_radius_from_schur` says why not ``||A_cl||_F``).  A loop
-with ``max Re = -1e-12`` on a structure with ``rho ~ 1e4`` is reported unstable,
-with ``J = inf``; the ABE LQR loop (``max Re = -0.74``, ``rho = 8e4``, minimum
-damping ratio 9e-6) passes.
+Accuracy (issue 8).  Every solve runs on the balanced loop ``A_b = D^-1 A_cl D``
+(``D`` powers of two, exact) from one real Schur form, and the public index is
+residual-corrected with a computed error bound ``J_error`` (:mod:`fsf_opt.lyapunov`):
+``J + trace(R_P Y)`` with the residual ``R_P`` formed in float64 or, when the bound
+needs it, in extended precision, then refined.  A result whose bound exceeds
+``index_rtol |J|`` (default ``1e-6``), or a negative ``J``, raises :class:`SolverError`
+instead of being returned.  On the ABE NLP design realised over ``[1e-3, 1e7]`` rad/s
+with 60 sections (284 states) the old unbalanced solve gave ``J = -12620``; the
+balanced, corrected one gives ``1306.3488`` with ``J_error = 5e-4``.
+
+Stability is judged per eigenvalue: ``A_cl`` counts as Hurwitz only if every
+eigenvalue satisfies ``Re l_i < -stability_rtol * |l_i| - r_i`` (default ``1e-10``),
+``r_i = kappa_i * n eps ||A_b||_F`` its error radius (``kappa_i`` from LAPACK
+``dtrsen`` for the eigenvalues near the boundary).  The test does not depend on the
+largest eigenvalue, so fast filter poles (``1e8`` rad/s) do not make a stable slow
+mode "unstable".  A loop with ``Re = -1e-12`` at ``|l| ~ 1e4`` is reported unstable,
+with ``J = inf``; the ABE LQR loop (``max Re = -0.74``, minimum damping ratio 9e-6)
+passes.
 
 References
 ----------
@@ -57,6 +69,16 @@ from ._validate import (
     check_square,
     check_symmetric,
 )
+from .lyapunov import (
+    _KAPPA_CHECK,
+    IndexResult,
+    SchurFactor,
+    eigen_radii,
+    residual,
+    schur_factor,
+    solve,
+    trace_index,
+)
 
 __all__ = [
     "STABILITY_RTOL",
@@ -68,7 +90,11 @@ __all__ = [
 ]
 
 STABILITY_RTOL = 1e-10
-"""Default relative stability margin: Hurwitz iff ``max Re eig < -rtol * rho(A)``."""
+"""Default relative stability margin: Hurwitz iff ``Re l_i < -rtol |l_i|`` (minus the
+eigenvalue's error radius) for every eigenvalue."""
+
+INDEX_RTOL = 1e-6
+"""Default bound on the relative error of ``J`` (larger: :class:`SolverError`)."""
 
 
 # --------------------------------------------------------------------------- validation
@@ -183,46 +209,89 @@ class _Evaluation:
     A_cl: np.ndarray | None = None
     T: np.ndarray | None = None
     U: np.ndarray | None = None
+    margin: float = np.nan
+    J_error: float = np.nan
+    index: IndexResult | None = None
+    factor: SchurFactor | None = None
+
+
+def _spectrum_test(fac: SchurFactor, rtol: float, decay: float) -> tuple[bool, float, float]:
+    """Scale-aware stability: ``Re l_i < -decay - rtol |l_i| - r_i`` for every eigenvalue,
+    ``r_i`` its error radius (:func:`fsf_opt.lyapunov.eigen_radii`); returns
+    ``(stable, max Re l, min_i -Re l_i / |l_i|)``."""
+    lam = fac.eigenvalues()
+    mag = np.abs(lam)
+    slack = -lam.real - decay - rtol * mag
+    r0 = eigen_radii(fac, lam, np.zeros(lam.size, dtype=bool))
+    need = slack < _KAPPA_CHECK * r0
+    radii = eigen_radii(fac, lam, need) if np.any(need) else r0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        damping = np.where(mag > 0, -lam.real / np.where(mag > 0, mag, 1.0), -np.sign(lam.real))
+    margin = float(np.min(damping)) if lam.size else np.inf
+    return bool(np.all(slack > radii)), float(np.max(lam.real)), margin
+
+
+def _barrier(fac: SchurFactor, Bb: np.ndarray, Cb: np.ndarray, decay: float,
+             gradient: bool) -> tuple[float, np.ndarray | None]:
+    """``b = trace(Pi)`` of the decay-shifted loop and ``db/dF`` (balanced coordinates:
+    the identity weight becomes ``D^2``, the identity covariance ``D^-2``)."""
+    d2 = fac.d**2
+    Pi = solve(fac, np.diag(d2), adjoint=True, shift=decay)
+    b = float(np.sum(np.diag(Pi) / d2))
+    if not gradient:
+        return b, None
+    Lam = solve(fac, np.diag(1.0 / d2), adjoint=False, shift=decay)
+    return b, -2.0 * Bb.T @ (Pi @ Lam @ Cb.T)
 
 
 def _evaluate(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, Q: np.ndarray,
               R: np.ndarray, X0: np.ndarray, *, gradient: bool,
               rtol: float = STABILITY_RTOL, decay: float = 0.0,
-              barrier: bool = False) -> _Evaluation:
+              barrier: bool = False, accurate: bool = False,
+              index_rtol: float = INDEX_RTOL) -> _Evaluation:
     """Unvalidated core shared with :mod:`fsf_opt.nlp`.
 
-    ``decay`` tightens the stability test to ``max Re eig(A_cl) < -decay - rtol *
-    rho(A_cl)``.  With ``barrier`` it also returns ``b = trace(Pi)`` where
+    Everything is solved on the balanced closed loop (:mod:`fsf_opt.lyapunov`).  With
+    ``accurate`` the index is residual-corrected and carries an error bound
+    (``J_error``; refined until ``J_error <= index_rtol |J|`` where possible).
+
+    ``decay`` tightens the stability test to ``Re l_i < -decay - rtol |l_i| - r_i``.
+    With ``barrier`` it also returns ``b = trace(Pi)`` where
     ``(A_cl + decay I)' Pi + Pi (A_cl + decay I) + I = 0`` (finite iff
     ``A_cl + decay I`` is Hurwitz, ``-> inf`` at its boundary) and ``db/dF =
     -2 B' Pi Lam C'`` with ``(A_cl + decay I) Lam + Lam (A_cl + decay I)' + I = 0``.
     """
     BF = B @ F
     Acl = A - BF @ C
-    T, U = _schur(Acl)
-    alpha = float(np.max(np.diag(T)))
-    if not alpha < -decay - rtol * spectral_radius_from_schur(T):
-        return _Evaluation(J=np.inf, alpha=alpha, stable=False, A_cl=Acl, T=T, U=U)
-    FC = F @ C
-    W = Q + FC.T @ R @ FC
-    P = _lyap(T, U, W, adjoint=True)
-    J = float(np.sum(P * X0))
-    G = L = None
+    fac = schur_factor(Acl)
+    stable, alpha, margin = _spectrum_test(fac, rtol, decay)
+    if not stable:
+        return _Evaluation(J=np.inf, alpha=alpha, stable=False, A_cl=Acl, T=fac.T, U=fac.U,
+                           margin=margin, factor=fac)
+    Bb, Cb = B / fac.d[:, None], C * fac.d[None, :]
+    FC = F @ Cb
+    Wb = fac.to_balanced(Q, weight=True) + FC.T @ R @ FC
+    X0b = fac.to_balanced(X0, weight=False)
+    Pb = solve(fac, Wb, adjoint=True)
+    Yb = solve(fac, X0b, adjoint=False) if (gradient or accurate) else None
+    index = None
+    if accurate:
+        index = trace_index(fac, Wb, X0b, rtol=index_rtol, P=Pb, Y=Yb)
+        Pb, Yb, J, J_error = index.P, index.Y, index.J, index.error
+    else:
+        J, J_error = float(np.sum(Pb * X0b)), np.nan
+    G = None
     if gradient:
-        L = _lyap(T, U, X0, adjoint=False)
-        LCt = L @ C.T
-        G = 2.0 * (R @ FC @ LCt - B.T @ (P @ LCt))
+        YCt = Yb @ Cb.T
+        G = 2.0 * (R @ FC @ YCt - Bb.T @ (Pb @ YCt))
     b = Gb = None
     if barrier:
-        n = A.shape[0]
-        Ts = T + decay * np.eye(n)
-        Pi = _lyap(Ts, U, np.eye(n), adjoint=True)
-        b = float(np.trace(Pi))
-        if gradient:
-            Lam = _lyap(Ts, U, np.eye(n), adjoint=False)
-            Gb = -2.0 * B.T @ (Pi @ Lam @ C.T)
+        b, Gb = _barrier(fac, Bb, Cb, decay, gradient)
+    P = fac.from_balanced(Pb, weight=True)
+    L = None if Yb is None else fac.from_balanced(Yb, weight=False)
     return _Evaluation(J=J, alpha=alpha, stable=True, gradient=G, P=P, L=L, barrier=b,
-                       barrier_gradient=Gb, A_cl=Acl, T=T, U=U)
+                       barrier_gradient=Gb, A_cl=Acl, T=fac.T, U=fac.U, margin=margin,
+                       J_error=J_error, index=index, factor=fac)
 
 
 # --------------------------------------------------------------------------- results
@@ -241,18 +310,27 @@ class ClosedLoopCost:
     max_real_eig : float
         ``max Re eig(A_cl)``.
     stable : bool
-        ``max_real_eig < -stability_rtol * rho(A_cl)`` (spectral radius).
+        ``Re l_i < -stability_rtol * |l_i| - r_i`` for every eigenvalue ``l_i``, ``r_i``
+        its error radius (module docstring).
     margin : float
-        ``-max_real_eig / rho(A_cl)`` (scale-free; compare with ``stability_rtol``).
+        ``min_i -Re l_i / |l_i|``, the smallest damping ratio (scale-free; compare with
+        ``stability_rtol``).
     residual : float
-        Relative Lyapunov residual ``||A_cl'P + PA_cl + W||_F / (2||A_cl||_F ||P||_F +
-        ||W||_F)`` (``nan`` when unstable).
+        Relative Lyapunov residual ``||A_b'P_b + P_bA_b + W_b||_F / (2||A_b||_F ||P_b||_F +
+        ||W_b||_F)`` on the balanced loop ``A_b = D^-1 A_cl D`` that is solved (``nan``
+        when unstable).
     lyap_cond : float
-        Hewer-Kenney condition estimate ``2 ||A_cl||_F ||H||_2`` of the Lyapunov
-        equation, ``A_cl'H + HA_cl + I = 0`` ([4]_); ``inf`` when unstable.  Roughly,
-        ``J`` carries ``lyap_cond * eps`` relative error.
+        Hewer-Kenney condition estimate ``2 ||A_b||_F ||H||_2`` of the balanced Lyapunov
+        equation, ``A_b'H + HA_b + I = 0`` ([4]_); ``inf`` when unstable.  Without the
+        residual correction ``J`` would carry about ``lyap_cond * eps`` relative error;
+        ``J_error`` is the bound that applies.
     gradient : ndarray or None
         ``dJ/dF`` (shape of ``F``) if requested and stable.
+    J_error : float
+        Computed bound on ``|J_true - J|`` (:mod:`fsf_opt.lyapunov`; ``nan`` when
+        unstable).  ``J_error <= index_rtol * J`` for every returned stable result.
+    refinements : int
+        Iterative-refinement steps the index needed (0 on the common path).
     """
 
     J: float
@@ -264,6 +342,8 @@ class ClosedLoopCost:
     residual: float
     lyap_cond: float
     gradient: np.ndarray | None = None
+    J_error: float = np.nan
+    refinements: int = 0
 
     def __post_init__(self) -> None:
         if self.stable and not np.isfinite(self.J):
@@ -274,7 +354,8 @@ class ClosedLoopCost:
 
 @dataclass(frozen=True, kw_only=True)
 class LqrCost:
-    """Full-state LQR bound ``J_lqr = trace(S X0)``.
+    """Full-state LQR bound ``J_lqr = trace(S X0)`` (evaluated as the index of the
+    computed gain on the balanced LQR loop, with an error bound).
 
     Attributes
     ----------
@@ -287,6 +368,8 @@ class LqrCost:
         ``max Re eig(A - B K)``.
     residual : float
         Relative CARE residual.
+    J_error : float
+        Computed bound on ``|J_lqr,true - J|`` (:func:`_lqr_index`).
     """
 
     J: float
@@ -294,12 +377,14 @@ class LqrCost:
     K: np.ndarray
     max_real_eig: float
     residual: float
+    J_error: float = np.nan
 
 
 # --------------------------------------------------------------------------- public API
 def closed_loop_cost(A: object, B: object, C: object, F: object, Q: object, R: object,
                      X0: object, *, gradient: bool = False,
-                     stability_rtol: float = STABILITY_RTOL) -> ClosedLoopCost:
+                     stability_rtol: float = STABILITY_RTOL,
+                     index_rtol: float = INDEX_RTOL) -> ClosedLoopCost:
     """Index ``J = trace(P X0)`` of ``u = -F y``, ``y = C x``, and optionally ``dJ/dF``.
 
     Parameters
@@ -320,6 +405,8 @@ def closed_loop_cost(A: object, B: object, C: object, F: object, Q: object, R: o
         Also return ``dJ/dF = 2 (R F C L C' - B' P L C')`` (module docstring).
     stability_rtol : float
         Relative stability margin (module docstring).
+    index_rtol : float
+        Largest accepted relative error bound of ``J`` (module docstring).
 
     Returns
     -------
@@ -331,29 +418,48 @@ def closed_loop_cost(A: object, B: object, C: object, F: object, Q: object, R: o
     ------
     InputError
         Bad shapes or weights (see :func:`validate_plant`).
+    SolverError
+        The index could not be computed to ``index_rtol`` (its bound), or came out
+        negative: such a ``J`` is never returned as a number.
     """
     A, B, C, Q, R, X0 = validate_plant(A, B, C, Q, R, X0)
     F = _gain(F, B.shape[1], C.shape[0])
     if not (np.isfinite(stability_rtol) and stability_rtol >= 0):
         raise InputError(f"`stability_rtol` must be finite and >= 0; got {stability_rtol!r}")
-    ev = _evaluate(A, B, C, F, Q, R, X0, gradient=gradient, rtol=stability_rtol)
-    norm = float(np.linalg.norm(ev.A_cl))
-    radius = spectral_radius_from_schur(ev.T)
-    margin = -ev.alpha / radius if radius > 0 else np.inf
+    if not index_rtol > 0:
+        raise InputError(f"`index_rtol` must be positive; got {index_rtol!r}")
+    ev = _evaluate(A, B, C, F, Q, R, X0, gradient=gradient, rtol=stability_rtol,
+                   accurate=True, index_rtol=index_rtol)
     if not ev.stable:
         return ClosedLoopCost(J=np.inf, P=None, A_cl=ev.A_cl, max_real_eig=ev.alpha,
-                              stable=False, margin=margin, residual=np.nan,
+                              stable=False, margin=ev.margin, residual=np.nan,
                               lyap_cond=np.inf)
-    FC = F @ C
-    W = Q + FC.T @ R @ FC
-    res = ev.A_cl.T @ ev.P + ev.P @ ev.A_cl + W
-    denom = 2 * norm * np.linalg.norm(ev.P) + np.linalg.norm(W)
-    residual = float(np.linalg.norm(res) / denom) if denom > 0 else 0.0
-    H = _lyap(ev.T, ev.U, np.eye(A.shape[0]), adjoint=True)
-    lyap_cond = float(2 * norm * np.linalg.norm(H, 2))
+    _check_index(ev.J, ev.J_error, index_rtol, "J")
+    fac, idx = ev.factor, ev.index
+    FC = F @ (C * fac.d[None, :])
+    Wb = fac.to_balanced(Q, weight=True) + FC.T @ R @ FC
+    res = np.asarray(residual(fac.A, idx.P, Wb, adjoint=True)[0], dtype=np.float64)
+    norm = float(np.linalg.norm(fac.A))
+    denom = 2 * norm * np.linalg.norm(idx.P) + np.linalg.norm(Wb)
+    rel_res = float(np.linalg.norm(res) / denom) if denom > 0 else 0.0
     return ClosedLoopCost(J=ev.J, P=ev.P, A_cl=ev.A_cl, max_real_eig=ev.alpha, stable=True,
-                          margin=margin, residual=residual, lyap_cond=lyap_cond,
-                          gradient=ev.gradient)
+                          margin=ev.margin, residual=rel_res, lyap_cond=float(2 * norm * idx.h),
+                          gradient=ev.gradient, J_error=ev.J_error,
+                          refinements=idx.refinements)
+
+
+def _check_index(J: float, error: float, rtol: float, name: str) -> None:
+    """Raise :class:`SolverError` unless ``J`` is a valid index within its bound."""
+    if not (np.isfinite(J) and np.isfinite(error)):
+        raise SolverError(f"the index {name} could not be computed with an error bound "
+                          f"({name} = {J!r}, bound {error!r})")
+    if J + error < 0:
+        raise SolverError(f"the index {name} = {J:.6e} +- {error:.1e} is negative for a stable "
+                          "loop: the Lyapunov solve failed")
+    if error > rtol * abs(J):
+        raise SolverError(f"the index {name} = {J:.10g} is accurate only to +- {error:.1e} "
+                          f"(relative {error / max(abs(J), 1e-300):.1e} > {rtol:g}) after "
+                          "iterative refinement")
 
 
 def lqr_cost(A: object, B: object, Q: object, R: object, X0: object, *,
@@ -382,6 +488,8 @@ def lqr_cost(A: object, B: object, Q: object, R: object, X0: object, *,
         (a :class:`SolverError`) when the CARE has no stabilising solution, e.g.
         ``(A, B)`` not stabilisable or an undamped mode not weighted by ``Q``, or when
         the LQR loop fails the stability margin.
+    SolverError
+        ``J_lqr`` could not be computed to :data:`INDEX_RTOL` (its bound).
 
     References
     ----------
@@ -394,17 +502,48 @@ def lqr_cost(A: object, B: object, Q: object, R: object, X0: object, *,
     if not np.all(np.isfinite(S)):
         raise NotStabilisableError("LQR failed: the CARE solution is not finite")
     K = np.linalg.solve(R, B.T @ S)
-    Acl = A - B @ K
-    ev = np.linalg.eigvals(Acl)
-    alpha = float(np.max(ev.real))
-    if not alpha < -stability_rtol * float(np.max(np.abs(ev))):
+    fac = schur_factor(A - B @ K)
+    stable, alpha, _ = _spectrum_test(fac, stability_rtol, 0.0)
+    if not stable:
         raise NotStabilisableError(
-            f"LQR failed: closed-loop max Re eig = {alpha:.3e} is not below "
-            f"-{stability_rtol:g} * rho(A - B K); (A, B) is not stabilisable or (Q, A) not "
+            f"LQR failed: closed-loop max Re eig = {alpha:.3e} does not pass the stability "
+            f"margin ({stability_rtol:g} relative); (A, B) is not stabilisable or (Q, A) not "
             "detectable"
         )
     res = A.T @ S + S @ A - S @ B @ K + Q
     denom = 2 * np.linalg.norm(A) * np.linalg.norm(S) + np.linalg.norm(S @ B @ K) + \
         np.linalg.norm(Q)
-    return LqrCost(J=float(np.sum(S * X0)), S=S, K=K, max_real_eig=alpha,
-                   residual=float(np.linalg.norm(res) / denom) if denom > 0 else 0.0)
+    J, J_error = _lqr_index(fac, B, S, K, Q, R, X0)
+    _check_index(J, J_error, INDEX_RTOL, "J_lqr")
+    return LqrCost(J=J, S=S, K=K, max_real_eig=alpha,
+                   residual=float(np.linalg.norm(res) / denom) if denom > 0 else 0.0,
+                   J_error=J_error)
+
+
+def _lqr_index(fac: SchurFactor, B: np.ndarray, S: np.ndarray, K: np.ndarray, Q: np.ndarray,
+               R: np.ndarray, X0: np.ndarray) -> tuple[float, float]:
+    """``J_lqr`` and a bound on its error from the computed CARE solution ``S``.
+
+    The cost of the computed gain, ``J(K) = trace(P_K X0)`` on the loop ``A - B K``, is
+    an upper bound on ``J_lqr`` and is evaluated with its own bound
+    (:func:`fsf_opt.lyapunov.trace_index`).  The gap is second order in the CARE error
+    ``E = S_true - S``: ``J(K) - J_lqr = trace(E G E Y)`` with ``G = B R^-1 B'`` and
+    ``||E||_2 <= 2 h ||R_S||_2`` (``R_S`` the CARE residual, ``h`` the Lyapunov operator
+    bound of the LQR loop; the factor 2 covers the quadratic term for a small residual).
+    Everything is formed on the balanced loop.
+    """
+    d = fac.d
+    Kb, Bb = K * d[None, :], B / d[:, None]
+    Wb = fac.to_balanced(Q, weight=True) + Kb.T @ R @ Kb
+    X0b = fac.to_balanced(X0, weight=False)
+    idx = trace_index(fac, Wb, X0b, rtol=INDEX_RTOL)
+    Sb = fac.to_balanced(S, weight=True)
+    Qb = fac.to_balanced(Q, weight=True)
+    G = Bb @ np.linalg.solve(R, Bb.T)
+    # CARE residual in closed-loop form, A_K'S + S A_K + S G S + Q (A_K = A - G S)
+    R_S, dR = residual(fac.A, Sb, Qb + Sb @ G @ Sb, adjoint=True)
+    n = fac.A.shape[0]
+    dR = dR + 1.01 * (n + 2) * np.finfo(float).eps * (np.abs(Sb) @ np.abs(G) @ np.abs(Sb))
+    e = 2.0 * idx.h * float(np.linalg.norm(R_S) + np.linalg.norm(dR))
+    gap = e * e * float(np.linalg.norm(G, 2)) * abs(float(np.trace(idx.Y)))
+    return idx.J - 0.5 * gap, idx.error + 0.5 * gap
