@@ -18,7 +18,8 @@ from fsf_opt._errors import InputError  # noqa: E402
 from fsf_opt.model.problem import initial_covariance  # noqa: E402
 from fsf_opt.realised.evaluate import lqr_bound, realised_loop  # noqa: E402
 from fsf_opt.realised.interop import plant_statespace, to_statespace  # noqa: E402
-from fsf_opt.realised.performance import closed_loop_cost, lqr_cost  # noqa: E402
+from fsf_opt.realised.lqr_cost import lqr_cost  # noqa: E402
+from fsf_opt.realised.performance import closed_loop_cost  # noqa: E402
 from fsf_opt.realised.plant import realised_plant  # noqa: E402
 from fsf_opt.simulate import simulate_structure_realised  # noqa: E402
 from fsf_opt.thesis.baseline import lqr_baseline, reduced_baseline, transform_baseline  # noqa: E402

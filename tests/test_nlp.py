@@ -31,7 +31,8 @@ from fsf_opt.optimise.nlp import (
     OutputFeedbackResult,
     design_output_feedback,
 )
-from fsf_opt.realised.performance import closed_loop_cost, lqr_cost
+from fsf_opt.realised.lqr_cost import lqr_cost
+from fsf_opt.realised.performance import closed_loop_cost
 from fsf_opt.realised.realisation import realise_channels
 
 J_LQR_2DOF = 185.0049792220699

@@ -16,10 +16,10 @@ from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
 from fsf_opt._errors import InputError, NotStabilisableError, SolverError
+from fsf_opt.realised.lqr_cost import lqr_cost
 from fsf_opt.realised.performance import (
     STABILITY_RTOL,
     closed_loop_cost,
-    lqr_cost,
     max_real_eig,
 )
 

@@ -11,11 +11,11 @@ import numpy as np
 
 from fsf_opt._errors import SolverError
 from fsf_opt.optimise._nlp_problem import NlpProblem
+from fsf_opt.realised.lqr_cost import lqr_cost
 from fsf_opt.realised.performance import (
     _evaluate,
     _lyap,
     _schur,
-    lqr_cost,
     spectral_radius_from_schur,
 )
 

@@ -92,7 +92,8 @@ from fsf_opt._validate import check_interval
 from fsf_opt.optimise._nlp_problem import NlpProblem
 from fsf_opt.optimise._nlp_runner import SUCCESS_STATUSES, IpoptRunner
 from fsf_opt.optimise._nlp_start import closed_loop_alpha, initial_gain
-from fsf_opt.realised.performance import STABILITY_RTOL, _evaluate, _gain, lqr_cost, validate_plant
+from fsf_opt.realised.lqr_cost import lqr_cost
+from fsf_opt.realised.performance import STABILITY_RTOL, _evaluate, _gain, validate_plant
 
 __all__ = ["SUCCESS_STATUSES", "OutputFeedbackResult", "design_output_feedback"]
 
