@@ -125,15 +125,19 @@ def bench_plot(rows: list[dict], path: Path) -> Path:
     """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
+    from matplotlib.patches import Patch
 
-    shown = [m for m in METHODS if m != "lqr"]
+    # one colour per method; slots and legend entries only for methods that have a row
+    shown = [m for m in METHODS if m != "lqr" and any(r["method"] == m for r in rows)]
     probs = list(dict.fromkeys(r["problem"] for r in rows))
     fig = Figure(figsize=(9, 4.2), dpi=110)
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-    width = 0.8 / len(shown)
+    width = 0.8 / max(len(shown), 1)
     floor = 1e-7
-    colors = {"reduced": "tab:orange", "transform": "tab:green", "nlp": "tab:blue"}
+    palette = {"reduced": "tab:orange", "transform": "tab:green", "nlp": "tab:blue"}
+    spare = iter(["tab:purple", "tab:brown", "tab:olive", "tab:cyan"])
+    colors = {m: palette.get(m) or next(spare, "tab:gray") for m in shown}
     for j, m in enumerate(shown):
         xs, ys = [], []
         for i, p in enumerate(probs):
@@ -144,17 +148,20 @@ def bench_plot(rows: list[dict], path: Path) -> Path:
             ratio = r.get("ratio")
             if not r.get("stable") or ratio is None or not np.isfinite(ratio):
                 ax.text(x, floor * 1.5, "unstable" if r.get("ideal") else "failed",
-                        rotation=90, ha="center", va="bottom", fontsize=8, color="r")
+                        rotation=90, ha="center", va="bottom", fontsize=8,
+                        color=colors[m], fontweight="bold")
                 continue
             xs.append(x)
             ys.append(max(ratio - 1, floor))
-        ax.bar(xs, ys, width, label=m, color=colors.get(m))
+        if xs:
+            ax.bar(xs, ys, width, color=colors[m])
     ax.set_yscale("log")
     ax.set_ylim(floor, 10)
     ax.set_xticks(range(len(probs)), probs)
     ax.set_ylabel("excess cost J/J_lqr - 1 (realised loop)")
     ax.set_title("fsf-opt bench: excess cost over full-state LQR (lower is better)")
-    ax.legend(fontsize=8)
+    if shown:
+        ax.legend(handles=[Patch(color=colors[m], label=m) for m in shown], fontsize=8)
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")

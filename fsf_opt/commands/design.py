@@ -30,6 +30,10 @@ def run_design(args: argparse.Namespace) -> int:
               + ("" if obj.get("stable", True) else "  (realised loop UNSTABLE: J = inf)"))
     for name, v in design.info["verification"].items():
         print(f"  {name} loop: {v['verdict']} (margin {v['margin_rad']:.3g} rad, {v['method']})")
+    io = design.info.get("integer_only")
+    if isinstance(io, dict) and io.get("feasible") and obj:  # orders 0, 1 on the same sensors
+        print(f"  integer channels only (orders 0, 1): J = {io['J']:.6g}, "
+              f"J/J_lqr = {io['ratio']:.6g}")
     val = design.info.get("validation")
     if isinstance(val, dict) and val.get("gap") is not None:
         print(f"  exhaustive enumeration: gap J_selected/J_best - 1 = {val['gap']:.3g}")
