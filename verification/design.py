@@ -1,4 +1,4 @@
-"""Certificates of a design's closed loops on the full model (DESIGN.md, "Certificates").
+"""Certificates of a design's closed loops on the full model (docs/conventions.md, "Certificates").
 
 :func:`certify_design` builds, from a problem and a design (channels + gain),
 
@@ -67,7 +67,7 @@ class DesignCertificate:
         return "certified" if self.certified else "inconclusive"
 
     def to_dict(self) -> dict:
-        """``certificate.json`` (DESIGN.md keys at the top level)."""
+        """``certificate.json`` (docs/conventions.md keys at the top level)."""
         main = self.loops.get("ideal") or next(iter(self.loops.values()))
         modes = [dict(m, loop=name) for name, ms in self.unstable_modes.items() for m in ms]
         return json_safe(
@@ -207,11 +207,12 @@ def certify_design(
         rob = certify_common(mats, 1.0 / m, n_samples=20, seed=seed, loop="robust-ideal",
                              solver_options=solver_options)
         names = ", ".join(_names(problem))
+        why = f" {_sentence(rob.reason)}" if rob.verdict == "inconclusive" else ""
         findings.append(
             f"Robustness, vertices (+-{robust:g} % on {names}): {rob.verdict}. "
-            f"{rob.details.get('evidence', rob.reason)} A common certificate covers the convex "
-            "hull of the vertex matrices, which approximates (does not contain exactly) every "
-            "scaling inside the box."
+            f"{_sentence(rob.details.get('evidence', rob.reason))}{why} A common certificate "
+            "covers the convex hull of the vertex matrices, which approximates (does not "
+            "contain exactly) every scaling inside the box."
         )
         mc = monte_carlo_robustness(problem, design, robust, samples=samples, seed=seed,
                                     scheduler=scheduler).to_dict()
@@ -253,6 +254,15 @@ def _spillover_findings(design: Design, unstable: dict) -> list[str]:
         text += (f"Growing modes near retained FE modes {_ranges(inside)} and left-out modes "
                  f"{_ranges(outside) or 'none'}.")
     return [text]
+
+
+def _sentence(text: str) -> str:
+    """``text`` as a sentence: capital first letter, closing full stop."""
+    text = str(text).strip()
+    if not text:
+        return text
+    text = text[0].upper() + text[1:]
+    return text if text[-1] in ".!?" else text + "."
 
 
 def _ranges(nums: list[int]) -> str:

@@ -4,7 +4,8 @@
 and ``poles.png``: the lambda-plane of the ideal loop with the Matignon stability
 sector ``|arg lambda| = q pi/2`` and the principal-sheet boundary
 ``|arg lambda| = q pi``, and the s-plane of the physical poles (ideal
-``s = lambda^m`` on the principal sheet; realised-loop eigenvalues).
+``s = lambda^n`` on the principal sheet, base order ``1/n``; realised-loop
+eigenvalues).  Conventions: ``docs/conventions.md``.
 """
 
 from __future__ import annotations
@@ -51,8 +52,13 @@ def markdown(
             f"{r.margin_rad:.3e} | {r.distance_margin:.3e} | {r.wall_s:.2f} |"
         )
     lines += ["", "## Re-checks", ""]
-    for name, c in cert.loops.items():
+    checked = list(cert.loops.items())
+    if cert.robust is not None:
+        checked.append(("robust", cert.robust))
+    for name, c in checked:
         lines.append(f"- **{name}**: {c.reason}")
+        if c.verdict == "inconclusive":
+            lines.append(f"  - why inconclusive: {_why_inconclusive(c)}")
         for key, val in c.checks.items():
             lines.append(f"  - `{key}`: {val}")
     modes = [(n, m) for n, ms in cert.unstable_modes.items() for m in ms]
@@ -76,8 +82,50 @@ def markdown(
         "A certificate is reported only after its matrices passed an independent numpy "
         "re-check with an explicit margin; a solver status alone never certifies.",
         "",
+        "## Glossary",
+        "",
     ]
+    lines += [f"- **{term}**: {text}" for term, text in GLOSSARY]
+    lines.append("")
     return "\n".join(lines)
+
+
+#: One line per term that ``certificate.md`` uses (docs/conventions.md has the details).
+GLOSSARY = (
+    ("ideal loop", "the closed fractional loop D^(1/n) z = (A - B G* C_y) z on every FE mode; "
+     "stable iff every eigenvalue has |arg lambda| > pi/(2n) (Matignon)."),
+    ("realised loop", "the same feedback with each D^h replaced by its Oustaloup filter: an "
+     "ordinary LTI system, stable iff every eigenvalue has Re < 0."),
+    ("eigen test", "the exact stability test on the eigenvalues with a rounding-error radius "
+     "for each; it decides 'unstable', a certificate alone decides 'certified'."),
+    ("angular margin", "min |arg lambda| - pi/(2n) in rad (ideal loop); negative means "
+     "unstable."),
+    ("distance margin", "signed distance of the nearest eigenvalue to the unstable sector, "
+     "divided by the spectral radius (scale-free; negative means unstable)."),
+    ("smf LMI", "the Sabatier-Moze-Farges (2010) LMI for 0 < order < 1: a complex Hermitian "
+     "X > 0 with A Q + Q' A' < 0, Q = Re(exp(i(1-order)pi/2) X)."),
+    ("realified X", "the complex X = Xr + i Xi written as the real symmetric matrix "
+     "[[Xr, -Xi], [Xi, Xr]]; X > 0 iff this matrix is > 0."),
+    ("generic SDP", "one semidefinite program for the whole matrix (cvxpy + Clarabel), tried "
+     "for at most 30 states."),
+    ("modal blocks + perturbation bound", "above 30 states (or if the SDP fails): one LMI per block of the "
+     "balanced real modal form, and a bound showing the off-block residual is smaller than "
+     "the smallest per-block margin."),
+    ("Lyapunov equation", "the realised loop certified by P > 0 solving A'P + PA = -I, "
+     "re-checked in numpy."),
+    ("common SDP over vertices", "one certificate shared by every vertex matrix of the "
+     "parameter box; it covers their convex hull."),
+    ("re-check", "numpy recomputes the smallest eigenvalue of the (realified) X and the "
+     "largest eigenvalue of the LMI, each against an explicit relative margin."),
+    ("certified / unstable / inconclusive", "re-checked certificate and stable eigen test / "
+     "eigen test finds a growing mode / eigen-stable but no certificate verified."),
+)
+
+
+def _why_inconclusive(c) -> str:
+    status = getattr(c, "solver_status", None)
+    text = f"solver status {status!r}" if status else "no solver status (no SDP was solved)"
+    return f"{text}; no certificate passed the numpy re-check."
 
 
 def pole_map(cert: DesignCertificate, path: str | Path) -> Path:
@@ -115,7 +163,7 @@ def pole_map(cert: DesignCertificate, path: str | Path) -> Path:
         ax1.plot(lam.real[~bad], lam.imag[~bad], "b.", ms=4, label="eigenvalues")
         if bad.any():
             ax1.plot(lam.real[bad], lam.imag[bad], "rx", ms=8, mew=2, label="unstable")
-        ax1.set_title(f"ideal loop, lambda-plane (D^(1/{m}) z = A z)")
+        ax1.set_title(f"ideal loop, lambda-plane (D^(1/n) z = A z, n = {m})")
         ax1.set_xlabel("Re lambda")
         ax1.set_ylabel("Im lambda")
         ax1.legend(fontsize=7, loc="lower left")
@@ -123,7 +171,7 @@ def pole_map(cert: DesignCertificate, path: str | Path) -> Path:
         principal = lam[np.abs(np.angle(lam)) <= np.pi / m + 1e-9]
         s = principal**m
         ax2.plot(s.real, s.imag, "o", mfc="none", mec="b", ms=7,
-                 label="ideal: s = lambda^m (principal sheet)")
+                 label="ideal: s = lambda^n (principal sheet)")
     else:
         ax1.set_axis_off()
         ax1.text(0.5, 0.5, "ideal loop not certified in this run", ha="center")
@@ -131,13 +179,18 @@ def pole_map(cert: DesignCertificate, path: str | Path) -> Path:
     if real is not None:
         ev = real.eigenvalues
         ax2.plot(ev.real, ev.imag, "g+", ms=5, label="realised loop eigenvalues")
-    for modes in cert.unstable_modes.values():
-        for md in modes:
-            ax2.plot(md["s_real"], md["s_imag"], "rx", ms=9, mew=2)
+    # the mode lists hold one pole of each conjugate pair: mark both
+    grow = [complex(md["s_real"], md["s_imag"]) for ms in cert.unstable_modes.values()
+            for md in ms]
+    if grow:
+        g = np.array(grow + [z.conjugate() for z in grow if z.imag != 0])
+        ax2.plot(g.real, g.imag, "rx", ms=9, mew=2, label="unstable (both conjugates)")
     ax2.axvline(0, color="r", lw=1)
     ax2.margins(0.2)
     ax2.set_xscale("symlog", linthresh=1e-2)
     ax2.set_yscale("symlog", linthresh=1.0)
+    _sparse_symlog_ticks(ax2.xaxis, 1e-2, max_ticks=7)
+    _sparse_symlog_ticks(ax2.yaxis, 1.0, max_ticks=11)
     ax2.set_title("physical poles, s-plane (symlog axes)")
     ax2.set_xlabel("Re s (1/s)")
     ax2.set_ylabel("Im s (rad/s)")
@@ -147,6 +200,38 @@ def pole_map(cert: DesignCertificate, path: str | Path) -> Path:
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     return write_atomic(path, buf.getvalue())
+
+
+def _sparse_symlog_ticks(axis, linthresh: float, *, max_ticks: int) -> None:
+    """Ticks at 0 and +-10^k on a symlog axis, every ``step``-th decade so that at most
+    ``max_ticks`` labels are drawn (the default locator crowds them until they overlap)."""
+    lo, hi = axis.get_view_interval()
+    top = max(abs(lo), abs(hi), linthresh * 10)
+    k0 = int(np.ceil(np.log10(linthresh)))
+    k1 = int(np.floor(np.log10(top)))
+    decades = list(range(k0, k1 + 1))
+    sides = int(lo < 0) + int(hi > 0)
+    step = 1
+    while 1 + sides * len(decades[::step]) > max_ticks and step < len(decades):
+        step += 1
+    keep = decades[::-1][::step][::-1]  # always keep the largest decade
+    ticks = [0.0] + [10.0**k for k in keep if hi > 0] + [-(10.0**k) for k in keep if lo < 0]
+    ticks = sorted(t for t in ticks if lo <= t <= hi)
+    axis.set_ticks(ticks, [_pow10_label(t) for t in ticks])
+    axis.set_minor_locator(_NullLocator())
+
+
+def _pow10_label(t: float) -> str:
+    if t == 0:
+        return "0"
+    k = int(round(np.log10(abs(t))))
+    return f"{'-' if t < 0 else ''}$10^{{{k}}}$"
+
+
+def _NullLocator():
+    from matplotlib.ticker import NullLocator
+
+    return NullLocator()
 
 
 def write_report(
