@@ -108,9 +108,9 @@ GLOSSARY = (
      "[[Xr, -Xi], [Xi, Xr]]; X > 0 iff this matrix is > 0."),
     ("generic SDP", "one semidefinite program for the whole matrix (cvxpy + Clarabel), tried "
      "for at most 30 states."),
-    ("modal blocks + perturbation bound", "above 30 states (or if the SDP fails): one LMI per block of the "
-     "balanced real modal form, and a bound showing the off-block residual is smaller than "
-     "the smallest per-block margin."),
+    ("modal blocks + perturbation bound", "above 30 states (or if the SDP fails): one LMI "
+     "per block of the balanced real modal form, and a bound showing the off-block "
+     "residual is smaller than the smallest per-block margin."),
     ("Lyapunov equation", "the realised loop certified by P > 0 solving A'P + PA = -I, "
      "re-checked in numpy."),
     ("common SDP over vertices", "one certificate shared by every vertex matrix of the "
