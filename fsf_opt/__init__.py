@@ -1,6 +1,6 @@
 """fsf-opt: fractional-order state feedback for flexible and viscoelastic structures.
 
-Pipeline (DESIGN.md)::
+Pipeline (docs/architecture.md)::
 
     problem file -> Structure -> FractionalSystem -> Design -> Certificate -> Report
 

@@ -11,7 +11,7 @@ Public API (everything else is private):
 * :class:`Certificate`, :class:`EigenReport` -- the results.
 
 Importing this package is cheap: cvxpy is imported only when an SDP is solved.
-See ``../shared/DESIGN.md`` ("Certificates") for the conventions.
+See ``docs/conventions.md`` ("Certificates") for the conventions.
 """
 
 from ._certificate import Certificate

@@ -4,7 +4,7 @@ A certificate records the exact eigenvalue test (Matignon 1996), the check that
 decided the verdict, and the numeric re-check values with their thresholds, so
 that a reader can see *why* a loop is called certified, unstable or inconclusive.
 
-Verdict rule (``../shared/DESIGN.md``, "Certificates"):
+Verdict rule (``docs/conventions.md``, "Certificates"):
 
 * ``"certified"`` -- the eigen test says stable **and** a certificate (LMI,
   Lyapunov matrix, or modal blocks with a perturbation bound) passed its numpy

@@ -1,4 +1,4 @@
-"""The ``fsf-opt`` command line (DESIGN.md, "Interfaces").
+"""The ``fsf-opt`` command line (docs/conventions.md, "Interfaces").
 
 ``main(argv) -> int``: one subparser per command, each handler returns the exit
 status.  Exit 0 on success, 1 when ``certify`` does not certify (or

@@ -2,7 +2,7 @@
 
 A design is what every method produces (full-state LQR, reduced-state, thesis
 transform, NLP) and what ``verification`` certifies.  Its JSON form,
-``design.json``, is an interface other tools rely on (DESIGN.md): keys
+``design.json``, is an interface other tools rely on (docs/conventions.md): keys
 ``problem``, ``method``, ``channels`` (``[{"dof", "order"}]``), ``gain``
 (actuators x channels), ``objective`` (``J``, ``J_lqr``, ``ratio``) and ``solver``
 (``status``, ``iterations``, ``wall_s``), plus ``base_order`` and ``info``.

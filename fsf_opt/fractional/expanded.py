@@ -1,6 +1,6 @@
 """The commensurate expanded system ``D^g z = A z + B u`` (thesis Eq 25-37, 70-73).
 
-With base order ``g = 1/m`` the expanded state is (thesis Eq 35, NOTES.md)
+With base order ``g = 1/m`` the expanded state is (thesis Eq 35, docs/thesis-notes.md)
 
     z = [D^{2-g} w, D^{2-2g} w, ..., D^{g} w, w]        (2m blocks of N)
 
@@ -36,7 +36,7 @@ class Channel:
         object.__setattr__(self, "dof", str(self.dof))
 
     def to_dict(self) -> dict[str, str]:
-        """JSON form ``{"dof": ..., "order": "p/q"}`` (DESIGN.md)."""
+        """JSON form ``{"dof": ..., "order": "p/q"}`` (docs/conventions.md)."""
         return {"dof": self.dof, "order": format_order(self.order)}
 
     def __str__(self) -> str:
@@ -136,7 +136,7 @@ class FractionalSystem:
         return np.concatenate([w, v])
 
     def closed(self, gain: np.ndarray, channels: Sequence[Channel]) -> np.ndarray:
-        """The ideal closed loop ``A - B G* C_y`` for ``u = -G* y`` (DESIGN.md)."""
+        """The ideal closed loop ``A - B G* C_y`` for ``u = -G* y`` (docs/conventions.md)."""
         G = as_matrix(gain, "gain", shape=(self.B.shape[1], len(channels)))
         return self.A - self.B @ G @ self.output_matrix(channels)
 

@@ -9,7 +9,7 @@ with the Riemann-Liouville derivative of thesis Eq 9.  This module provides
 * :func:`series` -- the short-range partial sum of thesis Eq 101/105;
 * :func:`residue` -- the intermediate-range residue approximation of Eq 123;
 * :func:`asymptotic` -- residue plus the Watson expansion of the branch-cut
-  integral (Eq 121 with the factors the OCR lost restored, see NOTES.md);
+  integral (Eq 121 with the factors the OCR lost restored, see docs/thesis-notes.md);
 * :func:`exact` -- the exact value ``t^{-alpha} E_{1,1-alpha}(z t)``.
 
 Elsewhere: :func:`fsf_opt.fractional.fracexp_quadrature.exact_quadrature`, an

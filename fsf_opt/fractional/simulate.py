@@ -1,6 +1,6 @@
 """The ideal fractional loop solved exactly: ``z(t) = E_q(A t^q) z0``.
 
-Ideal loop (DESIGN.md): ``D^q z = A z`` with the Caputo derivative, ``z(0) = z0``, has
+Ideal loop (docs/conventions.md): ``D^q z = A z`` with the Caputo derivative, ``z(0) = z0``, has
 the solution ``z(t) = E_q(A t^q) z0`` (Mittag-Leffler function of a matrix;
 Diethelm 2010 [1]_, ch. 7).  :func:`simulate_ideal` computes it by one of
 

@@ -1,4 +1,4 @@
-"""Parameter perturbations of a problem: the robustness polytope of DESIGN.md.
+"""Parameter perturbations of a problem: the robustness polytope of docs/conventions.md.
 
 Mass, stiffness and (if present) ``K_V`` are each scaled by a factor in
 ``[1 - p/100, 1 + p/100]``.  :func:`polytope_vertices` lists the ``2^k`` corner

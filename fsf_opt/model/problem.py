@@ -416,7 +416,7 @@ def _with_name(s: Structure, name: str) -> Structure:
 
 
 def initial_covariance(problem: Problem) -> np.ndarray:
-    """``X0 = E[x(0) x(0)^T]`` for ``x = [w; w']`` (DESIGN.md, performance index).
+    """``X0 = E[x(0) x(0)^T]`` for ``x = [w; w']`` (docs/conventions.md, performance index).
 
     ``identity``: ``I``; ``impulse``: unit force impulses at the listed DOFs, i.e.
     ``x(0) = (0, M^-1 e_i)`` summed as ``sum_i (0, M^-1 e_i)(0, M^-1 e_i)^T``;

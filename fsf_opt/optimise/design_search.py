@@ -2,7 +2,7 @@
 
 :func:`optimise_design` designs ``u = -G* y`` on the channels ``D^o w_d`` of a few
 sensor DOFs ``d`` (every requested order ``o`` at each chosen DOF) against the
-closed-loop index ``J`` of the realised loop (DESIGN.md), with both the realised
+closed-loop index ``J`` of the realised loop (docs/conventions.md), with both the realised
 and the ideal fractional loop stable on the full model.
 
 Stages

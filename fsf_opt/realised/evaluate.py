@@ -1,4 +1,4 @@
-"""Closed-loop performance of a design on the realised loop (DESIGN.md).
+"""Closed-loop performance of a design on the realised loop (docs/conventions.md).
 
 ``J = E int (x'Qx + u'Ru) dt`` with ``x(0) ~ (0, X0)``, evaluated on the realised
 loop (plant plus Oustaloup channel filters, filters at rest at ``t = 0``) by a

@@ -10,7 +10,7 @@ inputs, ``inputs="force"`` (default)
     force: ``M w'' + ... = D (u + f)``.
 inputs, ``inputs="initial"``
     the columns ``F`` of a factor ``F F' = X0`` of the performance index's initial
-    covariance (DESIGN.md), ``x0_<k>``: the impulse response from input ``k`` is the
+    covariance (docs/conventions.md), ``x0_<k>``: the impulse response from input ``k`` is the
     free response from ``x(0) = F e_k`` (filters at rest).
 outputs, ``outputs="response"`` (default)
     the displacement of every DOF (named by its DOF label), then the control

@@ -1,7 +1,7 @@
 """Closed-loop performance index, its gradient, and the full-state LQR bound.
 
 For the LTI plant ``x' = A x + B u``, ``y = C x`` under static output feedback
-``u = -F y`` the closed loop is ``A_cl = A - B F C`` and the index of DESIGN.md
+``u = -F y`` the closed loop is ``A_cl = A - B F C`` and the index of docs/conventions.md
 ("performance index")::
 
     J(F) = E int_0^inf (x'Qx + u'Ru) dt,   x(0) ~ (0, X0),
@@ -358,7 +358,7 @@ def closed_loop_cost(A: object, B: object, C: object, F: object, Q: object, R: o
 
 def lqr_cost(A: object, B: object, Q: object, R: object, X0: object, *,
              stability_rtol: float = STABILITY_RTOL, G0: object | None = None) -> LqrCost:
-    """Full-state LQR bound ``J_lqr = trace(S X0)`` (DESIGN.md, "performance index").
+    """Full-state LQR bound ``J_lqr = trace(S X0)`` (docs/conventions.md, "performance index").
 
     Parameters
     ----------

@@ -1,4 +1,4 @@
-"""The realised plant: the structure as an ordinary LTI system (DESIGN.md, "realised loop").
+"""The realised plant: the structure as an ordinary LTI system (docs/conventions.md, realised loop).
 
 The plant is built in **energy-normalised modal coordinates**: with mass-normalised
 modes ``Phi`` (``Phi' M Phi = I``, ``Phi' K Phi = Omega^2``) the physical state is

@@ -1,6 +1,6 @@
 """Band-limited rational realisation of fractional differentiators (the realised loop).
 
-The realised loop of DESIGN.md replaces each ideal ``D^h`` (``0 < h < 1``) by an
+The realised loop of docs/conventions.md replaces each ideal ``D^h`` (``0 < h < 1``) by an
 Oustaloup recursive filter over a stated band ``[wb, wh]`` with a stated number of
 first-order sections; a channel of order ``1 < k < 2`` is realised as ``D^(k-1)`` of
 the velocity.  Each filter is realised in state space as a cascade of first-order
@@ -268,7 +268,7 @@ def channel_filter(order: float, *, band: Sequence[float] = (0.1, 100.0),
     - ``order == 1``: the velocity itself (``D = 1``, no states);
     - ``0 < order < 1``: Oustaloup filter of order ``order`` on the displacement;
     - ``1 < order < 2``: Oustaloup filter of order ``order - 1`` on the velocity
-      (DESIGN.md, "realised loop").
+      (docs/conventions.md, "realised loop").
 
     Parameters
     ----------

@@ -4,7 +4,7 @@ Rows of kind ``"exact"`` (Example 1 and the calibrated ABE frequencies) are
 judged against half a unit in the last printed decimal; the exit status of the
 command is 0 only if all of them pass.  Rows of kind ``"reconstructed"`` (the
 ABE gains, modes 3-4 and closed-loop poles) come from a model the thesis does
-not fully specify (NOTES.md): they are shown with their difference, and
+not fully specify (docs/thesis-notes.md): they are shown with their difference, and
 ``ok`` is ``None`` (not judged).
 """
 

@@ -2,7 +2,7 @@
 
 - :func:`transformation`: thesis Eq 42-49 (and the reduced-state Eq 178-183).
 - :func:`equivalent_damping`: the equivalent ``C*``, ``K*`` of thesis Eq 74-80 in the
-  consistent form of NOTES.md (Eq 79 as printed is garbled).
+  consistent form of docs/thesis-notes.md (Eq 79 as printed is garbled).
 """
 
 from __future__ import annotations
@@ -73,7 +73,7 @@ def equivalent_damping(M: np.ndarray, modes: Modes, disp_rows: np.ndarray
     """Equivalent ``C*`` and ``K*`` with the same principal-sheet poles (thesis Eq 74-80).
 
     With ``Pd`` the mode shapes (one of each conjugate pair), ``Pv = Pd diag(s)``,
-    ``Pa = Pd diag(s^2)``, the real solution of Eq 77-78 is (NOTES.md)::
+    ``Pa = Pd diag(s^2)``, the real solution of Eq 77-78 is (docs/thesis-notes.md)::
 
         C* = -M (Re Pa - Im Pa Im Pd^-1 Re Pd) (Re Pv - Im Pv Im Pd^-1 Re Pd)^-1
         K* = -(M Im Pa + C* Im Pv) Im Pd^-1
