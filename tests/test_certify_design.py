@@ -1,4 +1,4 @@
-"""Design-level certificates and ``fsf-opt certify`` (issue 3, DESIGN.md "Certificates")."""
+"""Design-level certificates and ``fsf-opt certify`` (docs/conventions.md, certificates)."""
 
 from __future__ import annotations
 

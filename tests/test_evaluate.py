@@ -1,4 +1,4 @@
-"""Realised plant and closed-loop index of designs (DESIGN.md, "performance index")."""
+"""Realised plant and closed-loop index of designs (docs/conventions.md, "performance index")."""
 
 from __future__ import annotations
 

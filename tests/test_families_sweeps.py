@@ -92,7 +92,7 @@ def test_sweep_on_a_local_cluster_equals_serial():
     distributed = pytest.importorskip("distributed")
     seeds = task_seeds(5, 6)
     with distributed.LocalCluster(n_workers=1, threads_per_worker=2, processes=False,
-                                  dashboard_address=None) as cluster:
+                                  dashboard_address=":0") as cluster:
         assert run_sweep(_draw, seeds, scheduler=cluster.scheduler_address) == \
             run_sweep(_draw, seeds, scheduler="serial")
 

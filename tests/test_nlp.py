@@ -251,7 +251,8 @@ def test_two_dof_output_feedback_ratio():
 
 
 def test_realised_loop_fractional_channels_beat_integer_ones():
-    """DESIGN.md realised loop: D^{3/2}, D^1, D^{1/2}, D^0 of w1, band [0.1, 100], 9 sections."""
+    """The realised loop of docs/conventions.md: D^{3/2}, D^1, D^{1/2}, D^0 of w1, band
+    [0.1, 100], 9 sections."""
     A, B, _, Q, R, X0 = two_dof()
     cd = np.array([[1.0, 0, 0, 0]] * 4)
     cv = np.array([[0, 0, 1.0, 0]] * 4)

@@ -57,7 +57,7 @@ class LqrCost:
 
 def lqr_cost(A: object, B: object, Q: object, R: object, X0: object, *,
              stability_rtol: float = STABILITY_RTOL, G0: object | None = None) -> LqrCost:
-    """Full-state LQR bound ``J_lqr = trace(S X0)`` (DESIGN.md, "performance index").
+    """Full-state LQR bound ``J_lqr = trace(S X0)`` (docs/conventions.md, "performance index").
 
     Parameters
     ----------

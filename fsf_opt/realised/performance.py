@@ -1,7 +1,7 @@
 """Closed-loop performance index, its gradient, and the full-state LQR bound.
 
 For the LTI plant ``x' = A x + B u``, ``y = C x`` under static output feedback
-``u = -F y`` the closed loop is ``A_cl = A - B F C`` and the index of DESIGN.md
+``u = -F y`` the closed loop is ``A_cl = A - B F C`` and the index of docs/conventions.md
 ("performance index")::
 
     J(F) = E int_0^inf (x'Qx + u'Ru) dt,   x(0) ~ (0, X0),
