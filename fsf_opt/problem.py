@@ -5,7 +5,8 @@ A problem file has the sections (all documented in the README and in
 
 ``[structure]``
     ``kind = "matrices"`` (``M``, ``K``, ``D``, optional ``C``, ``K_V``, ``b``,
-    ``dof_labels``, ``actuator_labels``), ``kind = "chain"`` (``masses``,
+    ``dof_labels``, ``actuator_labels``; matrices and labels inline or from files,
+    see :mod:`fsf_opt.matrix_files`), ``kind = "chain"`` (``masses``,
     ``springs``, optional ``pads``, ``b``, ``actuators``) or ``kind = "beam"``
     (``elements``, ``length``, ``E``, ``I``, ``rho``, ``area``, root springs, tip
     mass and inertia, ``actuators``).  A numeric field may be the string
@@ -40,6 +41,7 @@ import numpy as np
 from ._errors import FsfError, InputError, ProblemFileError
 from .builders import euler_bernoulli_beam, spring_mass_chain
 from .calibration import Calibration, calibrate
+from .matrix_files import resolve_structure_files
 from .orders import parse_order
 from .structure import Structure
 
@@ -304,6 +306,8 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
                                f"{', '.join(sorted(known))}")
     ssec = _section(data, "structure", required=True)
     to_calibrate = [k for k, v in ssec.items() if v == CALIBRATE]
+    # matrices and labels given as files (fsf_opt.matrix_files), relative to the problem file
+    ssec = resolve_structure_files(ssec, Path(path).parent if path else Path.cwd())
     calib = None
     csec = _section(data, "calibration")
     if to_calibrate:
