@@ -46,8 +46,20 @@ def check_symmetric(arr: np.ndarray, name: str, *, rtol: float = 1e-10) -> np.nd
     return 0.5 * (arr + arr.T)
 
 
+def _cholesky_ok(arr: np.ndarray, shift: float) -> bool:
+    """Whether ``arr + shift I`` has a Cholesky factor: an O(N^3/3) sufficient test that
+    spares the eigenvalues (a failure falls back to ``eigvalsh``)."""
+    try:
+        np.linalg.cholesky(arr + shift * np.eye(arr.shape[0]))
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
 def check_positive_definite(arr: np.ndarray, name: str) -> None:
     """Raise unless the symmetric matrix ``arr`` is positive definite."""
+    if arr.size and _cholesky_ok(arr, -1e-12 * float(np.max(np.sum(np.abs(arr), axis=1)))):
+        return  # shift by -1e-12 ||A||_inf >= 1e-12 lambda_max: the test below would pass
     eig = np.linalg.eigvalsh(arr)
     scale = max(float(np.max(np.abs(eig))), 1e-300)
     if eig[0] <= 1e-12 * scale:
@@ -57,8 +69,10 @@ def check_positive_definite(arr: np.ndarray, name: str) -> None:
 
 def check_positive_semidefinite(arr: np.ndarray, name: str) -> None:
     """Raise unless the symmetric matrix ``arr`` is positive semidefinite."""
-    if arr.size == 0:
+    if arr.size == 0 or not np.any(arr):
         return
+    if _cholesky_ok(arr, 1e-10 * float(np.max(np.abs(np.diag(arr))))):
+        return  # shift by 1e-10 max|a_ii| <= 1e-10 lambda_max: the test below would pass
     eig = np.linalg.eigvalsh(arr)
     scale = max(float(np.max(np.abs(eig))), 1e-300)
     if eig[0] < -1e-10 * scale:
