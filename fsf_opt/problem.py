@@ -92,7 +92,7 @@ def find_problem(name_or_path: str) -> Path:
     from problems import shipped_problems
 
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    if p.suffix == ".toml" or p.is_file():  # a directory such as ./frame is no problem file
         if not p.is_file():
             raise ProblemFileError(f"problem file {str(p)!r} does not exist")
         return p
