@@ -5,7 +5,8 @@ A problem file has the sections (all documented in the README and in
 
 ``[structure]``
     ``kind = "matrices"`` (``M``, ``K``, ``D``, optional ``C``, ``K_V``, ``b``,
-    ``dof_labels``, ``actuator_labels``), ``kind = "chain"`` (``masses``,
+    ``dof_labels``, ``actuator_labels``; matrices and labels inline or from files,
+    see :mod:`fsf_opt.model.matrix_files`), ``kind = "chain"`` (``masses``,
     ``springs``, optional ``pads``, ``b``, ``actuators``) or ``kind = "beam"``
     (``elements``, ``length``, ``E``, ``I``, ``rho``, ``area``, root springs, tip
     mass and inertia, ``actuators``).  A numeric field may be the string
@@ -40,6 +41,7 @@ import numpy as np
 from fsf_opt._errors import FsfError, InputError, ProblemFileError
 from fsf_opt.model.builders import euler_bernoulli_beam, spring_mass_chain
 from fsf_opt.model.calibration import Calibration, calibrate
+from fsf_opt.model.matrix_files import resolve_structure_files
 from fsf_opt.model.orders import parse_order
 from fsf_opt.model.structure import Structure
 
@@ -90,7 +92,7 @@ def find_problem(name_or_path: str) -> Path:
     from problems import shipped_problems
 
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    if p.suffix == ".toml" or p.is_file():  # a directory such as ./frame is no problem file
         if not p.is_file():
             raise ProblemFileError(f"problem file {str(p)!r} does not exist")
         return p
@@ -304,6 +306,8 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
                                f"{', '.join(sorted(known))}")
     ssec = _section(data, "structure", required=True)
     to_calibrate = [k for k, v in ssec.items() if v == CALIBRATE]
+    # matrices and labels given as files (fsf_opt.model.matrix_files), relative to the problem file
+    ssec = resolve_structure_files(ssec, Path(path).parent if path else Path.cwd())
     calib = None
     csec = _section(data, "calibration")
     if to_calibrate:
