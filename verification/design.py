@@ -28,7 +28,7 @@ from fsf_opt.model.problem import Problem
 
 from ._certificate import Certificate, json_safe
 
-LOOPS = ("ideal", "realised", "both")
+LOOPS = ("ideal", "realised", "both", "sampled")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -135,13 +135,17 @@ def certify_design(
     scheduler: str | None = None,
     solver_options: dict | None = None,
     progress=None,
+    sampled: dict | None = None,
 ) -> DesignCertificate:
     """Certify the loops of ``design`` on ``problem`` (see module docstring).
 
     Parameters
     ----------
     loop
-        ``"ideal"``, ``"realised"`` or ``"both"``.
+        ``"ideal"``, ``"realised"``, ``"both"`` or ``"sampled"`` (all three: ideal,
+        realised and the sampled-data loop, :mod:`verification._rates`).
+    sampled
+        With ``loop="sampled"``: ``{"rate": Hz, "method", "memory", "delay"}``.
     robust
         Percentage ``p`` of the parameter polytope (``None``: nominal only).
     samples, seed, scheduler
@@ -164,14 +168,20 @@ def certify_design(
     unstable: dict = {}
     findings: list[str] = []
     A_ideal, m = ideal_loop_matrix(problem, design)
-    if loop in ("ideal", "both"):
+    if loop == "sampled" and not (sampled or {}).get("rate"):
+        raise InputError("`--rate` is required with `--loop sampled`")
+    if loop == "sampled":
+        from fsf_opt.realised.discrete import check_rate
+
+        check_rate(sampled["rate"])
+    if loop in ("ideal", "both", "sampled"):
         say(f"ideal loop: {A_ideal.shape[0]} states, order 1/{m}")
         cert = certify(A_ideal, 1.0 / m, loop="ideal", solver_options=solver_options)
         loops["ideal"] = cert
         s = _unique_upper(cert.unstable_eigenvalues**m)
         unstable["ideal"] = _nearest_modes(problem, s)
         findings.append(_finding("ideal", cert, unstable["ideal"], A_ideal.shape[0], m))
-    if loop in ("realised", "both"):
+    if loop in ("realised", "both", "sampled"):
         from fsf_opt.realised.evaluate import realised_loop
 
         rl = realised_loop(problem, design.channels)
@@ -194,6 +204,18 @@ def certify_design(
                 sections=problem.sections,
             )
         )
+    meta: dict = {}
+    if loop == "sampled":
+        from ._rates import sampled_part
+
+        say(f"sampled-data loop at {sampled['rate']:g} Hz, with a rate sweep")
+        opts = {k: sampled[k] for k in ("method", "memory", "delay") if k in sampled}
+        cert, unstable["sampled"], text, meta["sampled"] = sampled_part(
+            problem, design, sampled["rate"], nearest=_nearest_modes, scheduler=scheduler,
+            solver_options=solver_options, **opts)
+        loops["sampled"] = cert
+        findings.append(text)
+        meta["loop"] = "sampled"
     findings += _spillover_findings(design, unstable)
     rob = mc = None
     if robust is not None:
@@ -231,7 +253,7 @@ def certify_design(
         montecarlo=mc,
         findings=tuple(findings),
         wall_s=time.perf_counter() - t0,
-        meta={"channels": [c.to_dict() for c in design.channels]},
+        meta={"channels": [c.to_dict() for c in design.channels], **meta},
     )
 
 

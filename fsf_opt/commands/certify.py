@@ -21,7 +21,7 @@ def run_certify(args: argparse.Namespace) -> int:
     progress = lambda msg: print(f"  {msg}", file=sys.stderr, flush=True)  # noqa: E731
     cert = certify_design(problem, design, loop=args.loop, robust=args.robust,
                           samples=args.samples, seed=args.seed, scheduler=args.scheduler,
-                          progress=progress)
+                          progress=progress, sampled=_sampled_options(args))
     design_file = path if path.is_file() else path / "design.json"
     out = Path(args.out) if args.out else design_file.parent
     paths = write_report(cert, out, design_path=str(design_file))
@@ -33,3 +33,11 @@ def run_certify(args: argparse.Namespace) -> int:
         print(f"  - {f}")
     print(f"  wrote {paths['json']}, {paths['markdown']}, {paths['plot']}")
     return 0 if cert.verdict == "certified" else 1
+
+
+def _sampled_options(args: argparse.Namespace) -> dict | None:
+    """``certify_design(sampled=...)`` from ``--rate/--discretise/--memory/--delay``."""
+    if getattr(args, "loop", None) != "sampled":
+        return None
+    return {"rate": getattr(args, "rate", None), "method": getattr(args, "discretise", "tustin"),
+            "memory": getattr(args, "memory", None), "delay": bool(getattr(args, "delay", False))}

@@ -129,6 +129,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="Dask scheduler: threads (default), processes, serial, or an address")
     sp.add_argument("--quiet", action="store_true", help="no progress bar")
     sp.set_defaults(func=_cmd_bench)
+    # issue 12: `implement` and `certify --loop sampled --rate HZ` (fsf_opt.commands.implement)
+    from fsf_opt.commands.implement import add_arguments as _add_implement
+
+    _add_implement(sub)
     return p
 
 

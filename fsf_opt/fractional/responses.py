@@ -73,7 +73,7 @@ class StructureResponse:
     u : ndarray, shape (nt, n_inputs)
         Control effort ``u = -G* y``; ``+-inf`` at ``t = 0`` where a channel sees a jump.
     loop : str
-        ``"ideal"`` or ``"realised"``.
+        ``"ideal"``, ``"realised"`` or ``"sampled"`` (sampled-data loop).
     history : str
         One of :data:`HISTORIES` (module docstring).
     design_method : str
@@ -110,8 +110,9 @@ class StructureResponse:
                 raise InputError(f"`{name}` must have shape ({nt}, {width}); got {arr.shape}")
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
-        if self.loop not in ("ideal", "realised"):
-            raise InputError(f"`loop` must be 'ideal' or 'realised'; got {self.loop!r}")
+        if self.loop not in ("ideal", "realised", "sampled"):
+            raise InputError(f"`loop` must be 'ideal', 'realised' or 'sampled'; got "
+                             f"{self.loop!r}")
         if self.history not in HISTORIES:
             raise InputError(f"`history` must be one of {HISTORIES}; got {self.history!r}")
 
