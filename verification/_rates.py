@@ -4,9 +4,9 @@
 (:mod:`fsf_opt.realised.sampled`, :func:`verification._sampled.certify_sampled`),
 compares its index ``J_d`` (exact, intersample cost included) with the continuous
 realised loop's ``J``, and finds the range of rates around the chosen one over which
-the loop stays certified: a log-spaced sweep over ``[min(rate / 1000, f1 / 10), rate * 100]`` (``f1`` the
-lowest natural frequency in Hz)
-(Dask, :func:`fsf_opt.optimise.sweep.run_sweep`) refined by bisection (in ``log
+the loop stays certified: a log-spaced sweep over
+``[min(rate / 1000, f1 / 10), rate * 100]`` (``f1`` the lowest natural frequency in
+Hz; Dask, :func:`fsf_opt.optimise.sweep.run_sweep`) refined by bisection (in ``log
 rate``) at the first uncertified grid rate below and above the chosen one.  Stability
 need not be monotone in the rate; the reported range is the connected certified
 interval of the sweep that contains the chosen rate, to the bisection tolerance.
@@ -162,7 +162,8 @@ def _range_text(r: dict | None) -> str:
 
 def sampled_part(problem, design, rate: float, *, nearest, method: str = "tustin",
                  memory: int | None = None, delay: bool = False, scheduler=None,
-                 solver_options=None, J_realised: float | None = None) -> tuple:
+                 solver_options=None, J_realised: float | None = None,
+                 sweep: bool = True) -> tuple:
     """``(cert, unstable_modes, finding, summary)`` of the sampled-data loop, for
     :func:`verification.design.certify_design`; ``nearest(problem, poles)`` maps poles to
     FE modes."""
@@ -171,7 +172,7 @@ def sampled_part(problem, design, rate: float, *, nearest, method: str = "tustin
     cert, summary, poles = sampled_evidence(problem, design, rate, method=method,
                                             memory=memory, delay=delay, scheduler=scheduler,
                                             solver_options=solver_options,
-                                            J_realised=J_realised)
+                                            J_realised=J_realised, sweep=sweep)
     modes = nearest(problem, poles[poles.imag >= 0])
     wp = summary["worst_pole"]
     worst = nearest(problem, np.array([wp]))[0] if wp is not None else None

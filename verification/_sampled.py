@@ -72,9 +72,11 @@ def _attempt(method: str, As: np.ndarray, T: np.ndarray, P, rel: float, status=N
                 "reason": f"no P ({status})", "X": None}
     ok, checks = recheck_discrete(As, P, rel)
     word = "passed" if ok else "failed"
-    reason = (f"P {word} the numpy re-check (min eig of P {checks.get('P_min_eig', 0):.3g} vs "
-              f"{checks.get('P_min_eig_threshold', 0):.3g}, max eig of A'PA - P "
-              f"{checks.get('lmi_max_eig', 0):.3g} vs {checks.get('lmi_max_eig_threshold', 0):.3g})")
+    c = {k: checks.get(k, 0.0) for k in ("P_min_eig", "P_min_eig_threshold", "lmi_max_eig",
+                                         "lmi_max_eig_threshold")}
+    reason = (f"P {word} the numpy re-check (min eig of P {c['P_min_eig']:.3g} vs "
+              f"{c['P_min_eig_threshold']:.3g}, max eig of A'PA - P {c['lmi_max_eig']:.3g} vs "
+              f"{c['lmi_max_eig_threshold']:.3g})")
     return {"method": method, "verified": ok, "status": status, "checks": checks,
             "reason": reason, "X": T @ P @ T.T if ok else None}
 

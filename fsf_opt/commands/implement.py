@@ -79,11 +79,10 @@ def run_implement(args: argparse.Namespace) -> int:
     design_file = path if path.is_file() else path / "design.json"
     out = Path(args.out) if args.out else design_file.parent
     paths = write_controller(ctrl, out, problem=problem, design=design, delay=args.delay)
-    cert, _, text, summary = sampled_part(
+    cert, _, text, _ = sampled_part(
         problem, design, rate, nearest=_nearest_modes, method=args.discretise,
-        memory=args.memory, delay=args.delay, scheduler=args.scheduler)
-    if args.no_sweep:
-        summary.pop("range", None)
+        memory=args.memory, delay=args.delay, scheduler=args.scheduler,
+        sweep=not args.no_sweep)
     print(f"{problem.name} ({design.method}) at {rate:g} Hz, {args.discretise}: "
           f"{ctrl.n_states} controller states, sampled-data loop {cert.verdict.upper()}")
     print(f"  - {text}")

@@ -208,10 +208,13 @@ def _sos(method: str, rate: float, f, A, B, C, D) -> np.ndarray:
         zd = (c + f.rational.zeros) / (c - f.rational.zeros)
         pd = (c + f.rational.poles) / (c - f.rational.poles)
         k = f.rational.gain * np.prod((c - f.rational.zeros) / (c - f.rational.poles))
-    else:
-        zd, pd, k = sig.ss2zpk(A, B, C, D)
+    else:  # SISO, D != 0: zeros are eig(A - B C / D), poles eig(A), leading gain D
+        d = float(D[0, 0])
+        zd = np.linalg.eigvals(A - B @ C / d)
+        pd = np.linalg.eigvals(A)
         zd = np.real_if_close(zd, tol=1e6)
         pd = np.real_if_close(pd, tol=1e6)
+        k = d
     return sig.zpk2sos(zd, pd, float(np.real(k)), pairing="nearest")
 
 
