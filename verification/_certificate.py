@@ -10,7 +10,10 @@ Verdict rule (``../shared/DESIGN.md``, "Certificates"):
   Lyapunov matrix, or modal blocks with a perturbation bound) passed its numpy
   re-check;
 * ``"unstable"`` -- the eigen test says unstable (whatever an LMI solver said);
-* ``"inconclusive"`` -- the eigen test says stable but no certificate verified.
+* ``"inconclusive"`` -- the eigen test says stable but no certificate verified,
+  or the eigen test cannot decide (``eigen_decided`` False: some eigenvalues
+  cannot be told from 0 or from the sector boundary within their rounding-error
+  radius, and none is resolvably unstable).
 
 The rule is enforced at construction, so no code path can build a certificate
 that says "certified" for an eigen-unstable loop.
@@ -32,8 +35,14 @@ __all__ = ["Certificate", "VERDICTS", "verdict_from", "json_safe"]
 VERDICTS = ("certified", "unstable", "inconclusive")
 
 
-def verdict_from(stable: bool, verified: bool) -> str:
-    """Combine the eigen test and the certificate re-check into a verdict."""
+def verdict_from(stable: bool, verified: bool, decided: bool = True) -> str:
+    """Combine the eigen test and the certificate re-check into a verdict.
+
+    ``decided=False`` (the eigen test cannot tell, e.g. an eigenvalue that cannot
+    be told from 0) gives ``"inconclusive"`` whatever the re-check said.
+    """
+    if not decided:
+        return "inconclusive"
     if not stable:
         return "unstable"
     return "certified" if verified else "inconclusive"
@@ -112,6 +121,12 @@ class Certificate:
         Which loop this is about ("ideal", "realised", ...); set by the caller.
     details : dict
         Further JSON-safe data (regional margins, robustness evidence, ...).
+    margin_error_rad : float
+        Error bound of ``margin_rad`` from the eigenvalue error radii (NaN if
+        unknown).
+    eigen_decided : bool
+        False when the eigen test cannot decide (``stable`` is then False and
+        the verdict ``"inconclusive"``).
     X : ndarray or None
         The verified certificate matrix for the *original* ``A`` when one was
         formed (realified ``[[Xr, -Xi], [Xi, Xr]]`` for ``0 < order < 1``); not
@@ -138,19 +153,24 @@ class Certificate:
     wall_s: float = 0.0
     loop: str = "ideal"
     details: dict = field(default_factory=dict)
+    margin_error_rad: float = float("nan")
+    eigen_decided: bool = True
     X: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.verdict not in VERDICTS:
             raise InputError(f"`verdict` must be one of {VERDICTS}; got {self.verdict!r}")
         stable, certified = bool(self.stable), bool(self.certified)
+        decided = bool(self.eigen_decided)
         if certified and not stable:
             raise InputError("`certified` cannot be True when the eigen test says unstable")
-        expected = verdict_from(stable, certified)
+        if stable and not decided:
+            raise InputError("`stable` cannot be True when the eigen test is undecided")
+        expected = verdict_from(stable, certified, decided)
         if self.verdict != expected:
             raise InputError(
                 f"`verdict` {self.verdict!r} contradicts stable={stable}, "
-                f"certified={certified} (expected {expected!r})"
+                f"certified={certified}, eigen_decided={decided} (expected {expected!r})"
             )
         if not isinstance(self.loop, str) or not self.loop:
             raise InputError(f"`loop` must be a non-empty string; got {self.loop!r}")
@@ -160,6 +180,8 @@ class Certificate:
         set_(self, "order", float(self.order))
         set_(self, "margin_rad", float(self.margin_rad))
         set_(self, "distance_margin", float(self.distance_margin))
+        set_(self, "margin_error_rad", float(self.margin_error_rad))
+        set_(self, "eigen_decided", decided)
         set_(self, "wall_s", float(self.wall_s))
         set_(self, "eigenvalues", _frozen_complex(self.eigenvalues, "eigenvalues"))
         set_(
@@ -189,6 +211,8 @@ class Certificate:
             "certified": self.certified,
             "margin_rad": json_safe(self.margin_rad),
             "distance_margin": json_safe(self.distance_margin),
+            "margin_error_rad": json_safe(self.margin_error_rad),
+            "eigen_decided": self.eigen_decided,
             "unstable_eigenvalues": json_safe(self.unstable_eigenvalues),
             "eigenvalues": json_safe(self.eigenvalues),
             "method": self.method,

@@ -7,7 +7,9 @@ always; if it says unstable, nothing else is attempted and the verdict is
 (:mod:`verification._modal`); beyond ``sdp_max_n`` the modal certificate only.
 An explicitly requested method (``"sdp"``, ``"lu-chen"``, ``"modal"``) is run
 even when the eigen test says unstable, as a cross-check; the verdict is then
-still ``"unstable"``.
+still ``"unstable"``.  When the eigen test cannot decide (eigenvalues that cannot
+be told from 0 or from the sector boundary within their rounding-error radius,
+none resolvably unstable) the verdict is ``"inconclusive"``, with the reason.
 """
 
 from __future__ import annotations
@@ -102,10 +104,11 @@ def assemble(
     """Combine the eigen test and the certificate attempts into a :class:`Certificate`."""
     won = next((a for a in attempts if a["verified"]), None)
     verified = won is not None
-    verdict = verdict_from(eig.stable, verified)
+    verdict = verdict_from(eig.stable, verified, eig.decided)
     last = won if won is not None else (attempts[-1] if attempts else None)
     checks: dict = {
         "eigen_margin_rad": eig.margin_rad,
+        "eigen_margin_error_rad": eig.margin_error_rad,
         "eigen_distance_margin": eig.distance_margin,
         "eigen_uncertain": int(eig.uncertain_eigenvalues.size),
         "eigen_numerically_zero": eig.n_zero,
@@ -126,6 +129,13 @@ def assemble(
                 " An LMI re-check passed nonetheless; this happens only within rounding "
                 "of the sector boundary, and the eigen test decides."
             )
+        elif not attempts:
+            reason += " No certificate was attempted."
+    elif not eig.decided:
+        method = EIGEN
+        reason = f"Inconclusive: {eig.reason}."
+        if verified:
+            reason += " An LMI re-check passed, but the eigen test decides and cannot."
         elif not attempts:
             reason += " No certificate was attempted."
     else:
@@ -151,6 +161,8 @@ def assemble(
         certified=verdict == "certified",
         margin_rad=eig.margin_rad,
         distance_margin=eig.distance_margin,
+        margin_error_rad=eig.margin_error_rad,
+        eigen_decided=eig.decided,
         eigenvalues=eig.eigenvalues,
         unstable_eigenvalues=eig.unstable_eigenvalues,
         method=method,

@@ -55,6 +55,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 from ._balance import Balanced, balance
 from ._validate import as_square_matrix, check_order
@@ -96,7 +98,8 @@ class EigenReport:
     order : float
     eigenvalues : complex ndarray
     stable : bool
-        Every eigenvalue strictly outside the closed sector and none numerically zero.
+        Every eigenvalue strictly outside the closed sector and none numerically
+        zero or undecided.
     margin_rad : float
         ``min |arg lambda| - order*pi/2`` (numerically zero eigenvalues count with
         argument 0).
@@ -127,6 +130,8 @@ class EigenReport:
     uncertain_eigenvalues: np.ndarray
     error_radius: np.ndarray
     reason: str
+    decided: bool = True
+    margin_error_rad: float = float("nan")
 
 
 def _fmt(z: complex) -> str:
@@ -197,73 +202,189 @@ def analyse(
     return _report(As, bal.c, q, spec, zero_tol), bal, spec
 
 
+def error_radii(As: np.ndarray, spec: Spectrum) -> np.ndarray:
+    r"""Rounding-error radius of each eigenvalue of the scaled matrix ``As``.
+
+    Parameters
+    ----------
+    As : (n, n) ndarray
+        Balanced, power-of-two scaled matrix (``max|a_ij| < 1``).
+    spec : Spectrum
+        Its eigen-decomposition.
+
+    Returns
+    -------
+    ndarray
+        Radii (same units as ``spec.w``); see the module docstring.
+    """
+    n = As.shape[0]
+    fro = float(np.linalg.norm(As, "fro"))
+    eps = n * _U * fro
+    base = spec.kappa * eps
+    w = spec.w
+    dist = np.abs(w[:, None] - w[None, :])
+    adj = dist <= base[:, None] + base[None, :]
+    ncomp, labels = connected_components(csr_matrix(adj), directed=False)
+    radius = base.copy()
+    for lab in range(ncomp):
+        idx = np.flatnonzero(labels == lab)
+        k = idx.size
+        if k == 1:
+            continue
+        diam = float(np.max(dist[np.ix_(idx, idx)]))
+        holder = diam + 2 * k * eps ** (1 / k) * fro ** (1 - 1 / k)
+        radius[idx] = min(diam + float(np.max(base[idx])), holder)
+    return np.minimum(radius, 2 * fro + eps)
+
+
+def _angle_error(w: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """Largest change of ``arg`` within the disc ``|z - w| <= radius`` (pi if it holds 0)."""
+    r = np.abs(w)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(r > radius, radius / np.where(r > 0, r, 1.0), 1.0)
+    return np.where(r > radius, np.arcsin(np.clip(ratio, 0.0, 1.0)), np.pi)
+
+
+def _margin_error(psi: np.ndarray, err: np.ndarray) -> float:
+    """Error bound of ``min(psi)``: the true minimum lies in ``[lo, hi]``."""
+    m = float(np.min(psi))
+    lo = float(np.min(np.maximum(psi - err, 0.0)))
+    hi = float(np.min(np.minimum(psi + err, np.pi)))
+    return min(max(m - lo, hi - m), np.pi)
+
+
+def _zeros(As: np.ndarray, w: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues that are resolvably 0 (``sure``) and that cannot be told from 0 (``near``).
+
+    ``sure``: computed exactly 0, or a cluster of ``k`` eigenvalues within
+    rounding of 0 while only ``d < k`` singular values are (a defective zero,
+    e.g. a double integrator under a similarity transform).
+    """
+    n = As.shape[0]
+    near = np.abs(w) <= radius
+    sure = w == 0
+    k = int(np.count_nonzero(near))
+    if k >= 2:
+        sv = np.linalg.svd(As, compute_uv=False)
+        d = int(np.count_nonzero(sv <= 10 * n * _U * float(np.linalg.norm(As, "fro"))))
+        if 1 <= d < k:
+            sure = sure | near
+    return sure, near & ~sure
+
+
+def _reason(
+    n: int, q: float, w: np.ndarray, cls: dict[str, np.ndarray], k: int, margins: tuple
+) -> str:
+    """One plain-language sentence for the report (``cls``: boolean class masks).
+
+    ``margins`` is ``(psi_k, distance_margin, margin_error_rad, worst)`` with
+    ``worst`` the most offending eigenvalue (or None).
+    """
+    psi_k, dm, err, worst = margins
+    cnt = {key: int(np.count_nonzero(val)) for key, val in cls.items()}
+    beta = q * np.pi / 2
+    if cnt["zero"] or cnt["sure_off"]:
+        text = (
+            f"{cnt['off']} of {n} eigenvalues lie in the unstable sector "
+            f"|arg lambda| <= {q:g}*pi/2"
+        )
+        if cnt["zero"]:
+            text += f" ({cnt['zero']} numerically zero)"
+        text += f"; the worst is {_fmt(worst)}"
+        if cnt["unsure_off"] + cnt["near"]:
+            text += (
+                f"; {cnt['unsure_off'] + cnt['near']} of them lie within their "
+                "rounding-error radius of the boundary, so the test is not reliable there"
+            )
+        return text
+    if cnt["near"] or cnt["unsure_off"]:
+        parts = []
+        if cnt["near"]:
+            parts.append(
+                f"{cnt['near']} eigenvalue(s) cannot be told from 0 within their "
+                "rounding-error radius (argument unknown)"
+            )
+        if cnt["unsure_off"]:
+            parts.append(
+                f"{cnt['unsure_off']} eigenvalue(s) lie in the sector |arg lambda| <= "
+                f"{q:g}*pi/2 but within their rounding-error radius of its boundary"
+            )
+        return (
+            "the eigen test cannot decide: " + " and ".join(parts)
+            + "; the test is not reliable there, and no other eigenvalue is unstable"
+        )
+    text = (
+        f"all {n} eigenvalues satisfy |arg lambda| > {q:g}*pi/2; the closest, "
+        f"{_fmt(w[k])}, has angular margin {psi_k - beta:.3g} rad (+- {err:.2g}) and "
+        f"relative distance {dm:.3g} to the unstable sector"
+    )
+    if cnt["uncertain"]:
+        text += (
+            f"; {cnt['uncertain']} eigenvalue(s) lie within their "
+            "rounding-error radius of the sector, so the test is not reliable there"
+        )
+    return text
+
+
 def _report(
     As: np.ndarray, c: float, q: float, spec: Spectrum, zero_tol: float | None
 ) -> EigenReport:
     n = As.shape[0]
-    w = spec.w / c
-    fro = float(np.linalg.norm(As, "fro"))
-    radius = np.minimum(spec.kappa, 1.0 / np.sqrt(n * _U)) * (n * _U * fro) / c
+    ws = spec.w
+    radius = error_radii(As, spec)
     if zero_tol is None:
-        sigma_min = float(np.linalg.svd(As, compute_uv=False)[-1])
-        singular = sigma_min <= 10 * n * _U * fro
-        is_zero = (np.abs(w) <= radius) & singular
-        if singular and not np.any(is_zero):
-            is_zero = np.abs(w) <= np.min(np.abs(w)) * (1 + 1e-12)
+        zero, near = _zeros(As, ws, radius)
     else:
-        is_zero = np.abs(w) <= float(zero_tol)
+        with np.errstate(over="ignore"):
+            zero = np.abs(ws) / c <= float(zero_tol)
+        near = np.zeros(n, dtype=bool)
     beta = q * np.pi / 2
-    psi = np.where(is_zero, 0.0, np.abs(np.angle(w)))
-    dist = np.where(is_zero, 0.0, sector_distance(w, q))
-    offending = is_zero | (psi <= beta)
-    rho = float(np.max(np.abs(w)))
-    margin_rad = float(np.min(psi) - beta)
+    unres = zero | near
+    psi = np.where(unres, 0.0, np.abs(np.angle(ws)))
+    dist = np.where(unres, 0.0, sector_distance(ws, q))
+    err = np.where(zero, 0.0, _angle_error(ws, radius))
+    point_off = ~unres & (psi <= beta)
+    # resolvably inside the sector, or computed exactly on its boundary (structural,
+    # e.g. an undamped oscillator at order 1)
+    sure_off = point_off & ((dist < -radius) | (psi == beta))
+    cls = {
+        "zero": zero,
+        "near": near,
+        "sure_off": sure_off,
+        "unsure_off": point_off & ~sure_off,
+        "uncertain": ~unres & (np.abs(dist) <= radius),
+        "off": unres | point_off,
+    }
+    decided = bool(np.any(zero) or np.any(cls["sure_off"])) or not (
+        np.any(near) or np.any(cls["unsure_off"])
+    )
+    stable = decided and not bool(np.any(cls["off"]))
+    rho_s = float(np.max(np.abs(ws)))
     dmin = float(np.min(dist))
-    distance_margin = dmin / rho if rho > 0 else 0.0
-    uncertain = (~is_zero) & (np.abs(dist) <= radius)
-    stable = not bool(np.any(offending))
-    order_idx = np.argsort(dist[offending])
-    unstable = w[offending][order_idx]
+    distance_margin = dmin / rho_s if rho_s > 0 else 0.0
+    margin_err = _margin_error(psi, err)
     k = int(np.argmin(dist))
-    if stable:
-        reason = (
-            f"all {n} eigenvalues satisfy |arg lambda| > {q:g}*pi/2; the closest, "
-            f"{_fmt(w[k])}, has angular margin {psi[k] - beta:.3g} rad and relative "
-            f"distance {distance_margin:.3g} to the unstable sector"
-        )
-        if np.any(uncertain):
-            reason += (
-                f"; {int(np.count_nonzero(uncertain))} eigenvalue(s) lie within their "
-                "rounding-error radius of the sector, so the test is not reliable there"
-            )
-    else:
-        nz = int(np.count_nonzero(is_zero))
-        reason = (
-            f"{int(np.count_nonzero(offending))} of {n} eigenvalues lie in the unstable "
-            f"sector |arg lambda| <= {q:g}*pi/2"
-        )
-        if nz:
-            reason += f" ({nz} numerically zero)"
-        reason += f"; the worst is {_fmt(unstable[0])}"
-        if np.any(uncertain & offending):
-            reason += (
-                f"; {int(np.count_nonzero(uncertain & offending))} of them lie within their "
-                "rounding-error radius of the boundary, so the test is not reliable there"
-            )
-    for arr in (w, radius, unstable):
+    w = ws / c
+    off = cls["off"]
+    unstable = w[off][np.argsort(dist[off], kind="stable")]
+    worst = unstable[0] if unstable.size else None
+    reason = _reason(n, q, w, cls, k, (psi[k], distance_margin, margin_err, worst))
+    rad = radius / c
+    unc = w[cls["uncertain"]]
+    for arr in (w, rad, unstable, unc):
         arr.setflags(write=False)
-    unc = w[uncertain]
-    unc.setflags(write=False)
     return EigenReport(
         order=q,
         eigenvalues=w,
         stable=stable,
-        margin_rad=margin_rad,
+        margin_rad=float(np.min(psi) - beta),
         distance_margin=distance_margin,
-        spectral_radius=rho,
+        spectral_radius=rho_s / c,
         unstable_eigenvalues=unstable,
-        n_zero=int(np.count_nonzero(is_zero)),
+        n_zero=int(np.count_nonzero(unres)),
         uncertain_eigenvalues=unc,
-        error_radius=radius,
+        error_radius=rad,
         reason=reason,
+        decided=decided,
+        margin_error_rad=margin_err,
     )
