@@ -55,8 +55,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from ._balance import Balanced, balance
 from ._validate import as_square_matrix, check_order
@@ -202,6 +200,52 @@ def analyse(
     return _report(As, bal.c, q, spec, zero_tol), bal, spec
 
 
+def _holder(k: int, eps: float, fro: float) -> float:
+    """Spread of the eigenvalues of a perturbed ``k x k`` Jordan-like block."""
+    return 2.0 * (10.0 * eps) ** (1.0 / k) * fro ** (1.0 - 1.0 / k)
+
+
+def _cluster_radius(dist: np.ndarray, idx: list, base: np.ndarray, eps: float, fro: float):
+    """Radius of a cluster: ``min(D + k max base, D + s_k)``, ``D`` its diameter."""
+    k = len(idx)
+    if k == 1:
+        return float(base[idx[0]])
+    diam = float(np.max(dist[np.ix_(idx, idx)]))
+    return min(diam + k * float(np.max(base[idx])), diam + _holder(k, eps, fro))
+
+
+def _clusters(w: np.ndarray, base: np.ndarray, eps: float, fro: float) -> list[list]:
+    """Agglomerative clusters of eigenvalues whose error discs interact.
+
+    Closest pairs first, two clusters merge when the pair's distance is at most
+    twice the sum of the cluster radii (:func:`_cluster_radius`) and the merged
+    diameter at most twice the Hoelder spread of a perturbed ``k``-fold
+    eigenvalue, ``k`` the merged size.  Capping a cluster's radius by its
+    Hoelder spread stops one hugely ill-conditioned (defective) eigenvalue from
+    chaining the whole spectrum.
+    """
+    n = w.size
+    dist = np.abs(w[:, None] - w[None, :])
+    iu, ju = np.triu_indices(n, 1)
+    d = dist[iu, ju]
+    cand = np.flatnonzero(d <= 2 * (base[iu] + base[ju]))
+    label = np.arange(n)
+    members = {i: [i] for i in range(n)}
+    rad = {i: float(base[i]) for i in range(n)}
+    for t in cand[np.argsort(d[cand], kind="stable")]:
+        li, lj = label[iu[t]], label[ju[t]]
+        if li == lj or d[t] > 2 * (rad[li] + rad[lj]):
+            continue
+        merged = members[li] + members[lj]
+        if float(np.max(dist[np.ix_(merged, merged)])) > 2 * _holder(len(merged), eps, fro):
+            continue
+        members[li] = merged
+        rad[li] = _cluster_radius(dist, merged, base, eps, fro)
+        label[members.pop(lj)] = li
+        del rad[lj]
+    return list(members.values())
+
+
 def error_radii(As: np.ndarray, spec: Spectrum) -> np.ndarray:
     r"""Rounding-error radius of each eigenvalue of the scaled matrix ``As``.
 
@@ -215,7 +259,11 @@ def error_radii(As: np.ndarray, spec: Spectrum) -> np.ndarray:
     Returns
     -------
     ndarray
-        Radii (same units as ``spec.w``); see the module docstring.
+        Radii (same units as ``spec.w``): ``kappa_i eps`` for an isolated
+        eigenvalue (``eps = n u ||As||_F``); for a cluster of ``k`` interacting
+        eigenvalues (:func:`_clusters`) of diameter ``D``,
+        ``min(D + k max kappa_j eps, D + s_k)`` with ``s_k`` the Hoelder spread
+        ``2 (10 eps)^(1/k) ||As||_F^(1-1/k)``; never above ``2 ||As||_F + eps``.
     """
     n = As.shape[0]
     fro = float(np.linalg.norm(As, "fro"))
@@ -223,17 +271,9 @@ def error_radii(As: np.ndarray, spec: Spectrum) -> np.ndarray:
     base = spec.kappa * eps
     w = spec.w
     dist = np.abs(w[:, None] - w[None, :])
-    adj = dist <= base[:, None] + base[None, :]
-    ncomp, labels = connected_components(csr_matrix(adj), directed=False)
     radius = base.copy()
-    for lab in range(ncomp):
-        idx = np.flatnonzero(labels == lab)
-        k = idx.size
-        if k == 1:
-            continue
-        diam = float(np.max(dist[np.ix_(idx, idx)]))
-        holder = diam + 2 * k * eps ** (1 / k) * fro ** (1 - 1 / k)
-        radius[idx] = min(diam + float(np.max(base[idx])), holder)
+    for idx in _clusters(w, base, eps, fro):
+        radius[idx] = _cluster_radius(dist, idx, base, eps, fro)
     return np.minimum(radius, 2 * fro + eps)
 
 
@@ -256,17 +296,20 @@ def _margin_error(psi: np.ndarray, err: np.ndarray) -> float:
 def _zeros(As: np.ndarray, w: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues that are resolvably 0 (``sure``) and that cannot be told from 0 (``near``).
 
-    ``sure``: computed exactly 0, or a cluster of ``k`` eigenvalues within
-    rounding of 0 while only ``d < k`` singular values are (a defective zero,
-    e.g. a double integrator under a similarity transform).
+    ``sure``: computed exactly 0, or ``2 <= k <= 4`` eigenvalues within rounding
+    of 0, all within the Hoelder spread of a ``k``-fold zero, while only
+    ``1 <= d < k`` singular values are below ``10 eps`` (a defective zero, e.g. a
+    double integrator under a similarity transform).
     """
     n = As.shape[0]
     near = np.abs(w) <= radius
     sure = w == 0
     k = int(np.count_nonzero(near))
-    if k >= 2:
+    fro = float(np.linalg.norm(As, "fro"))
+    eps = n * _U * fro
+    if 2 <= k <= 4 and float(np.max(np.abs(w[near]))) <= _holder(k, eps, fro):
         sv = np.linalg.svd(As, compute_uv=False)
-        d = int(np.count_nonzero(sv <= 10 * n * _U * float(np.linalg.norm(As, "fro"))))
+        d = int(np.count_nonzero(sv <= 10 * eps))
         if 1 <= d < k:
             sure = sure | near
     return sure, near & ~sure

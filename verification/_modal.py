@@ -16,7 +16,8 @@ matrix ``T`` with
 residual.  Eigenvalues that are ill-conditioned and close to each other
 (clusters, defective eigenvalues) are grouped: their invariant subspace gets an
 orthonormal basis from the real Schur form reordered by LAPACK ``dtrsen``,
-``U^T A_s U = B`` is one (non-normal) block, certified by a small SDP
+``U^T A_s U = B`` is one (non-normal) block, balanced by an exact power-of-two
+diagonal ``D`` (columns ``U D``, block ``D^{-1} B D``) and certified by a small SDP
 (:mod:`verification._sdp`, at most ``max_block`` states).  Grouping is tried in
 rounds: none, then eigenvalues closer than :math:`f\,\kappa_i n u \|A_s\|_F`
 for :math:`f = 1, 10^2, 10^4` (:math:`\kappa_i` the eigenvalue condition
@@ -96,6 +97,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.linalg as sla
 
+from ._balance import balance
 from ._basis import Schur, build_blocks, clusters_of
 from ._eigen import Spectrum
 from ._eigen import spectrum as compute_spectrum
@@ -164,7 +166,14 @@ def _attempt(schur, q, form, w, vr, clusters, eps, solver_options, max_block):
             if m > max_block:
                 why = f"a cluster block of size {m} exceeds max_block={max_block}"
                 return False, False, why, {}
-            res = solve_lmi([blk.lam], q, form=form, rel_margin=eps, solver_options=solver_options)
+            # balance the block (exact: its columns are rescaled by the powers of two
+            # of T_b) and solve for it scaled by a power of two (the LMI is linear in
+            # the matrix); the margin is re-checked below on the balanced block
+            bal = balance(blk.lam)
+            blk.cols, blk.lam = blk.cols @ bal.T, bal.mats[0] / bal.c
+            res = solve_lmi(
+                list(bal.mats), q, form=form, rel_margin=eps, solver_options=solver_options
+            )
             if not res.verified:
                 failed.append(f"cluster block of size {m} at {blk.eig:.4g}: {res.reason}")
                 continue
