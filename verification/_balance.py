@@ -88,9 +88,18 @@ def log2_fro(M: np.ndarray) -> float:
     return math.log2(f) - math.log2(c) if f > 0 else -math.inf
 
 
+def _xgebal(M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``scipy.linalg.matrix_balance``; ``(M, I)`` if its scale factors are not finite."""
+    with np.errstate(all="ignore"):
+        B, T = sla.matrix_balance(M, permute=True, scale=True)
+    if not (np.all(np.isfinite(B)) and np.all(np.isfinite(T))):
+        return M, np.eye(M.shape[0])
+    return B, T
+
+
 def _keep_if_lower(M: np.ndarray, B: np.ndarray, T: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Balanced ``(B, T)`` if balancing lowers ``||.||_F``, else ``(M, I)``."""
-    if np.all(np.isfinite(B)) and log2_fro(B) < log2_fro(M):
+    if log2_fro(B) < log2_fro(M):
         return B, T
     return M, np.eye(M.shape[0])
 
@@ -105,8 +114,7 @@ def balance(A: np.ndarray) -> Balanced:
     """
     c0 = _pow2_of_max(A)
     A0 = A * c0
-    B, T = sla.matrix_balance(A0, permute=True, scale=True)
-    B, T = _keep_if_lower(A0, B, T)
+    B, T = _keep_if_lower(A0, *_xgebal(A0))
     c1 = _pow2_of_max(B)
     c = c0 * c1
     if not (np.isfinite(c) and c > 0):  # pragma: no cover - needs max|a_ij| near 2^-1074
@@ -124,7 +132,7 @@ def balance_common(mats: list[np.ndarray]) -> Balanced:
     c0 = min(_pow2_of_max(M) for M in mats)
     scaled = [M * c0 for M in mats]
     mean = sum(scaled) / len(scaled)
-    _, T = sla.matrix_balance(mean, permute=True, scale=True)
+    _, T = _xgebal(mean)
     d = np.abs(T).sum(axis=0)  # column j of T holds one power of two
     perm = np.argmax(np.abs(T), axis=0)
     # T^{-1} M T with T[:, j] = d_j e_{perm_j}: entry (i, j) = M[p_i, p_j] d_j / d_i

@@ -55,6 +55,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 from ._balance import Balanced, balance
 from ._validate import as_square_matrix, check_order
@@ -246,7 +248,9 @@ def _clusters(w: np.ndarray, base: np.ndarray, eps: float, fro: float) -> list[l
     return list(members.values())
 
 
-def error_radii(As: np.ndarray, spec: Spectrum) -> np.ndarray:
+def error_radii(
+    As: np.ndarray, spec: Spectrum, scale: tuple[float, float] | None = None
+) -> np.ndarray:
     r"""Rounding-error radius of each eigenvalue of the scaled matrix ``As``.
 
     Parameters
@@ -255,6 +259,9 @@ def error_radii(As: np.ndarray, spec: Spectrum) -> np.ndarray:
         Balanced, power-of-two scaled matrix (``max|a_ij| < 1``).
     spec : Spectrum
         Its eigen-decomposition.
+    scale : (eps, fro), optional
+        Backward error and norm to use (those of the whole matrix when ``As`` is
+        a diagonal block of it); default ``(n u ||As||_F, ||As||_F)``.
 
     Returns
     -------
@@ -267,7 +274,7 @@ def error_radii(As: np.ndarray, spec: Spectrum) -> np.ndarray:
     """
     n = As.shape[0]
     fro = float(np.linalg.norm(As, "fro"))
-    eps = n * _U * fro
+    eps, fro = scale if scale is not None else (n * _U * fro, fro)
     base = spec.kappa * eps
     w = spec.w
     dist = np.abs(w[:, None] - w[None, :])
@@ -293,23 +300,29 @@ def _margin_error(psi: np.ndarray, err: np.ndarray) -> float:
     return min(max(m - lo, hi - m), np.pi)
 
 
-def _zeros(As: np.ndarray, w: np.ndarray, radius: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _zeros(
+    As: np.ndarray, w: np.ndarray, radius: np.ndarray, scale: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues that are resolvably 0 (``sure``) and that cannot be told from 0 (``near``).
 
     ``sure``: computed exactly 0, or ``2 <= k <= 4`` eigenvalues within rounding
-    of 0, all within the Hoelder spread of a ``k``-fold zero, while only
-    ``1 <= d < k`` singular values are below ``10 eps`` (a defective zero, e.g. a
-    double integrator under a similarity transform).
+    of 0, all within the Hoelder spread of a ``k``-fold zero and at least 1000
+    times smaller than every other eigenvalue of the block, while only
+    ``1 <= d < k`` singular values of the block are below ``10 n u`` times its
+    Frobenius norm (a defective zero, e.g. a double integrator under a
+    similarity transform).
     """
-    n = As.shape[0]
     near = np.abs(w) <= radius
     sure = w == 0
     k = int(np.count_nonzero(near))
-    fro = float(np.linalg.norm(As, "fro"))
-    eps = n * _U * fro
-    if 2 <= k <= 4 and float(np.max(np.abs(w[near]))) <= _holder(k, eps, fro):
+    eps, fro = scale
+    top = float(np.max(np.abs(w[near]))) if k else 0.0
+    gap = k < w.size and float(np.min(np.abs(w[~near]))) >= 1e3 * top
+    if 2 <= k <= 4 and gap and top <= _holder(k, eps, fro):
+        # nullity judged at the block's own scale: a block that is merely tiny
+        # against the whole matrix is not singular
         sv = np.linalg.svd(As, compute_uv=False)
-        d = int(np.count_nonzero(sv <= 10 * eps))
+        d = int(np.count_nonzero(sv <= 10 * As.shape[0] * _U * float(np.linalg.norm(As, "fro"))))
         if 1 <= d < k:
             sure = sure | near
     return sure, near & ~sure
@@ -369,15 +382,37 @@ def _reason(
     return text
 
 
+def _decoupled(As: np.ndarray, spec: Spectrum) -> tuple[np.ndarray, ...]:
+    """Eigenvalues, radii and zero classes, by irreducible diagonal blocks.
+
+    The strongly connected components of the graph of the non-zeros of ``As``
+    give an exact block-triangular form; its spectrum is the union of those of
+    the diagonal blocks, each analysed alone (a huge coupling between blocks
+    does not move any eigenvalue).  The backward error and norm of the whole
+    matrix are kept, so an eigenvalue tiny against ``||As||`` stays unresolved.
+    """
+    n = As.shape[0]
+    fro = float(np.linalg.norm(As, "fro"))
+    scale = (n * _U * fro, fro)
+    ncomp, labels = connected_components(csr_matrix(As != 0), directed=True, connection="strong")
+    parts = [np.arange(n)] if ncomp == 1 else [np.flatnonzero(labels == k) for k in range(ncomp)]
+    out: list[list[np.ndarray]] = [[], [], [], []]
+    for idx in parts:
+        sub = As[np.ix_(idx, idx)]
+        sp = spec if ncomp == 1 else spectrum(sub)
+        rad = error_radii(sub, sp, scale)
+        zero, near = _zeros(sub, sp.w, rad, scale)
+        for lst, val in zip(out, (sp.w, rad, zero, near), strict=True):
+            lst.append(val)
+    return tuple(np.concatenate(lst) for lst in out)
+
+
 def _report(
     As: np.ndarray, c: float, q: float, spec: Spectrum, zero_tol: float | None
 ) -> EigenReport:
     n = As.shape[0]
-    ws = spec.w
-    radius = error_radii(As, spec)
-    if zero_tol is None:
-        zero, near = _zeros(As, ws, radius)
-    else:
+    ws, radius, zero, near = _decoupled(As, spec)
+    if zero_tol is not None:
         with np.errstate(over="ignore"):
             zero = np.abs(ws) / c <= float(zero_tol)
         near = np.zeros(n, dtype=bool)
