@@ -20,27 +20,34 @@ Two margins are reported:
   :math:`x = \big||\psi| - q\pi/2\big|`, the distance is
   :math:`r \sin x` if :math:`x \le \pi/2` and :math:`r` otherwise.
 
-Rounding is treated explicitly.
+Rounding is treated explicitly; the test has three outcomes (``stable``;
+unstable; undecided, ``decided`` False, reported as ``"inconclusive"`` by
+:func:`verification.certify`).
 
-* ``A`` is **numerically singular** when
-  :math:`\sigma_{\min}(A) \le 10\, n\, u\, \|A\|_F` (``u`` the unit
-  round-off): then a matrix within rounding distance of ``A`` has the
-  eigenvalue 0, so the test says *not asymptotically stable*; the eigenvalues of
-  smallest modulus (those within their error radius of 0, at least one) are
-  reported as numerically zero.  Conversely, when
-  :math:`\sigma_{\min}(A)` exceeds that level, 0 is not an eigenvalue of any
-  such nearby matrix.  This catches double integrators and Jordan blocks at 0
-  under similarity transforms, whose computed eigenvalues are of size
-  :math:`u^{1/k}` with an arbitrary argument.
-* Each computed eigenvalue gets an error radius
-  :math:`r_i = \min(\kappa_i, (nu)^{-1/2})\, n u \|A\|_F` with
-  :math:`\kappa_i = 1/|y_i^H x_i|` its condition number (unit left/right
-  eigenvectors): a first-order bound on the effect of the backward error of the
-  QR algorithm, capped at the size of the perturbation of a double eigenvalue.
-  A non-zero eigenvalue whose distance to the sector boundary is below
-  :math:`r_i` is flagged *uncertain*, on either side: the reason says that the
-  test is not reliable there (on the stable side no certificate is expected to
-  verify; on the unstable side the loop may be marginally stable).
+* ``A`` is pre-conditioned exactly (:mod:`verification._balance`: power-of-two
+  scaling from the largest entry, balancing only where it lowers the norm), so
+  the test is invariant under scaling of ``A``.
+* The strongly connected components of the non-zero pattern give an exact
+  block-triangular form; each diagonal block is analysed alone (the spectrum
+  is the union), with the backward error :math:`\epsilon = n u \|A_s\|_F` of
+  the whole matrix.
+* Each computed eigenvalue gets an error radius: :math:`\kappa_i \epsilon` with
+  :math:`\kappa_i = 1/|y_i^H x_i|` (first order) for an isolated eigenvalue; for
+  a cluster of ``k`` interacting eigenvalues of diameter ``D`` (near-Jordan
+  blocks), :math:`\min(D + k \max\kappa_j\epsilon, D + s_k)` with the Hoelder
+  spread :math:`s_k = 2 (10\epsilon)^{1/k} \|A_s\|_F^{1-1/k}`.
+* An eigenvalue whose disc contains 0 cannot be told from 0.  It makes the
+  system unstable only if it is resolvably zero: computed exactly 0, or part of
+  a small cluster (2 to 4) within rounding of a defective zero of a
+  numerically singular block (a double integrator under a similarity
+  transform).  Otherwise it leaves the test undecided.
+* A non-zero eigenvalue inside the sector is unstable if its disc lies inside
+  (or it is computed exactly on the boundary); if its disc crosses the
+  boundary the test is undecided.  Eigenvalues within their radius of the
+  boundary are flagged *uncertain* on either side.
+* ``margin_error_rad`` bounds the error of ``margin_rad``: the argument of an
+  eigenvalue ``w`` with radius ``r < |w|`` is known to :math:`\arcsin(r/|w|)`,
+  otherwise to :math:`\pi`.
 
 References
 ----------
