@@ -20,27 +20,34 @@ Two margins are reported:
   :math:`x = \big||\psi| - q\pi/2\big|`, the distance is
   :math:`r \sin x` if :math:`x \le \pi/2` and :math:`r` otherwise.
 
-Rounding is treated explicitly.
+Rounding is treated explicitly; the test has three outcomes (``stable``;
+unstable; undecided, ``decided`` False, reported as ``"inconclusive"`` by
+:func:`verification.certify`).
 
-* ``A`` is **numerically singular** when
-  :math:`\sigma_{\min}(A) \le 10\, n\, u\, \|A\|_F` (``u`` the unit
-  round-off): then a matrix within rounding distance of ``A`` has the
-  eigenvalue 0, so the test says *not asymptotically stable*; the eigenvalues of
-  smallest modulus (those within their error radius of 0, at least one) are
-  reported as numerically zero.  Conversely, when
-  :math:`\sigma_{\min}(A)` exceeds that level, 0 is not an eigenvalue of any
-  such nearby matrix.  This catches double integrators and Jordan blocks at 0
-  under similarity transforms, whose computed eigenvalues are of size
-  :math:`u^{1/k}` with an arbitrary argument.
-* Each computed eigenvalue gets an error radius
-  :math:`r_i = \min(\kappa_i, (nu)^{-1/2})\, n u \|A\|_F` with
-  :math:`\kappa_i = 1/|y_i^H x_i|` its condition number (unit left/right
-  eigenvectors): a first-order bound on the effect of the backward error of the
-  QR algorithm, capped at the size of the perturbation of a double eigenvalue.
-  A non-zero eigenvalue whose distance to the sector boundary is below
-  :math:`r_i` is flagged *uncertain*, on either side: the reason says that the
-  test is not reliable there (on the stable side no certificate is expected to
-  verify; on the unstable side the loop may be marginally stable).
+* ``A`` is pre-conditioned exactly (:mod:`verification._balance`: power-of-two
+  scaling from the largest entry, balancing only where it lowers the norm), so
+  the test is invariant under scaling of ``A``.
+* The strongly connected components of the non-zero pattern give an exact
+  block-triangular form; each diagonal block is analysed alone (the spectrum
+  is the union), with the backward error :math:`\epsilon = n u \|A_s\|_F` of
+  the whole matrix.
+* Each computed eigenvalue gets an error radius: :math:`\kappa_i \epsilon` with
+  :math:`\kappa_i = 1/|y_i^H x_i|` (first order) for an isolated eigenvalue; for
+  a cluster of ``k`` interacting eigenvalues of diameter ``D`` (near-Jordan
+  blocks), :math:`\min(D + k \max\kappa_j\epsilon, D + s_k)` with the Hoelder
+  spread :math:`s_k = 2 (10\epsilon)^{1/k} \|A_s\|_F^{1-1/k}`.
+* An eigenvalue whose disc contains 0 cannot be told from 0.  It makes the
+  system unstable only if it is resolvably zero: computed exactly 0, or part of
+  a small cluster (2 to 4) within rounding of a defective zero of a
+  numerically singular block (a double integrator under a similarity
+  transform).  Otherwise it leaves the test undecided.
+* A non-zero eigenvalue inside the sector is unstable if its disc lies inside
+  (or it is computed exactly on the boundary); if its disc crosses the
+  boundary the test is undecided.  Eigenvalues within their radius of the
+  boundary are flagged *uncertain* on either side.
+* ``margin_error_rad`` bounds the error of ``margin_rad``: the argument of an
+  eigenvalue ``w`` with radius ``r < |w|`` is known to :math:`\arcsin(r/|w|)`,
+  otherwise to :math:`\pi`.
 
 References
 ----------
@@ -55,6 +62,8 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
 
 from fsf_opt._validate import as_square_matrix, check_order
 
@@ -97,7 +106,8 @@ class EigenReport:
     order : float
     eigenvalues : complex ndarray
     stable : bool
-        Every eigenvalue strictly outside the closed sector and none numerically zero.
+        Every eigenvalue strictly outside the closed sector and none numerically
+        zero or undecided.
     margin_rad : float
         ``min |arg lambda| - order*pi/2`` (numerically zero eigenvalues count with
         argument 0).
@@ -128,6 +138,8 @@ class EigenReport:
     uncertain_eigenvalues: np.ndarray
     error_radius: np.ndarray
     reason: str
+    decided: bool = True
+    margin_error_rad: float = float("nan")
 
 
 def _fmt(z: complex) -> str:
@@ -198,73 +210,267 @@ def analyse(
     return _report(As, bal.c, q, spec, zero_tol), bal, spec
 
 
+def _holder(k: int, eps: float, fro: float) -> float:
+    """Spread of the eigenvalues of a perturbed ``k x k`` Jordan-like block."""
+    return 2.0 * (10.0 * eps) ** (1.0 / k) * fro ** (1.0 - 1.0 / k)
+
+
+def _cluster_radius(dist: np.ndarray, idx: list, base: np.ndarray, eps: float, fro: float):
+    """Radius of a cluster: ``min(D + k max base, D + s_k)``, ``D`` its diameter."""
+    k = len(idx)
+    if k == 1:
+        return float(base[idx[0]])
+    diam = float(np.max(dist[np.ix_(idx, idx)]))
+    return min(diam + k * float(np.max(base[idx])), diam + _holder(k, eps, fro))
+
+
+def _clusters(w: np.ndarray, base: np.ndarray, eps: float, fro: float) -> list[list]:
+    """Agglomerative clusters of eigenvalues whose error discs interact.
+
+    Closest pairs first, two clusters merge when the pair's distance is at most
+    twice the sum of the cluster radii (:func:`_cluster_radius`) and the merged
+    diameter at most twice the Hoelder spread of a perturbed ``k``-fold
+    eigenvalue, ``k`` the merged size.  Capping a cluster's radius by its
+    Hoelder spread stops one hugely ill-conditioned (defective) eigenvalue from
+    chaining the whole spectrum.
+    """
+    n = w.size
+    dist = np.abs(w[:, None] - w[None, :])
+    iu, ju = np.triu_indices(n, 1)
+    d = dist[iu, ju]
+    cand = np.flatnonzero(d <= 2 * (base[iu] + base[ju]))
+    label = np.arange(n)
+    members = {i: [i] for i in range(n)}
+    rad = {i: float(base[i]) for i in range(n)}
+    for t in cand[np.argsort(d[cand], kind="stable")]:
+        li, lj = label[iu[t]], label[ju[t]]
+        if li == lj or d[t] > 2 * (rad[li] + rad[lj]):
+            continue
+        merged = members[li] + members[lj]
+        if float(np.max(dist[np.ix_(merged, merged)])) > 2 * _holder(len(merged), eps, fro):
+            continue
+        members[li] = merged
+        rad[li] = _cluster_radius(dist, merged, base, eps, fro)
+        label[members.pop(lj)] = li
+        del rad[lj]
+    return list(members.values())
+
+
+def error_radii(
+    As: np.ndarray, spec: Spectrum, scale: tuple[float, float] | None = None
+) -> np.ndarray:
+    r"""Rounding-error radius of each eigenvalue of the scaled matrix ``As``.
+
+    Parameters
+    ----------
+    As : (n, n) ndarray
+        Balanced, power-of-two scaled matrix (``max|a_ij| < 1``).
+    spec : Spectrum
+        Its eigen-decomposition.
+    scale : (eps, fro), optional
+        Backward error and norm to use (those of the whole matrix when ``As`` is
+        a diagonal block of it); default ``(n u ||As||_F, ||As||_F)``.
+
+    Returns
+    -------
+    ndarray
+        Radii (same units as ``spec.w``): ``kappa_i eps`` for an isolated
+        eigenvalue (``eps = n u ||As||_F``); for a cluster of ``k`` interacting
+        eigenvalues (:func:`_clusters`) of diameter ``D``,
+        ``min(D + k max kappa_j eps, D + s_k)`` with ``s_k`` the Hoelder spread
+        ``2 (10 eps)^(1/k) ||As||_F^(1-1/k)``; never above ``2 ||As||_F + eps``.
+    """
+    n = As.shape[0]
+    fro = float(np.linalg.norm(As, "fro"))
+    eps, fro = scale if scale is not None else (n * _U * fro, fro)
+    base = spec.kappa * eps
+    w = spec.w
+    dist = np.abs(w[:, None] - w[None, :])
+    radius = base.copy()
+    for idx in _clusters(w, base, eps, fro):
+        radius[idx] = _cluster_radius(dist, idx, base, eps, fro)
+    return np.minimum(radius, 2 * fro + eps)
+
+
+def _angle_error(w: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """Largest change of ``arg`` within the disc ``|z - w| <= radius`` (pi if it holds 0)."""
+    r = np.abs(w)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ratio = np.where(r > radius, radius / np.where(r > 0, r, 1.0), 1.0)
+    return np.where(r > radius, np.arcsin(np.clip(ratio, 0.0, 1.0)), np.pi)
+
+
+def _margin_error(psi: np.ndarray, err: np.ndarray) -> float:
+    """Error bound of ``min(psi)``: the true minimum lies in ``[lo, hi]``."""
+    m = float(np.min(psi))
+    lo = float(np.min(np.maximum(psi - err, 0.0)))
+    hi = float(np.min(np.minimum(psi + err, np.pi)))
+    return min(max(m - lo, hi - m), np.pi)
+
+
+def _zeros(
+    As: np.ndarray, w: np.ndarray, radius: np.ndarray, scale: tuple[float, float]
+) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues that are resolvably 0 (``sure``) and that cannot be told from 0 (``near``).
+
+    ``sure``: computed exactly 0, or ``2 <= k <= 4`` eigenvalues within rounding
+    of 0, all within the Hoelder spread of a ``k``-fold zero and at least 1000
+    times smaller than every other eigenvalue of the block, while only
+    ``1 <= d < k`` singular values of the block are below ``10 n u`` times its
+    Frobenius norm (a defective zero, e.g. a double integrator under a
+    similarity transform).
+    """
+    near = np.abs(w) <= radius
+    sure = w == 0
+    k = int(np.count_nonzero(near))
+    eps, fro = scale
+    top = float(np.max(np.abs(w[near]))) if k else 0.0
+    gap = k < w.size and float(np.min(np.abs(w[~near]))) >= 1e3 * top
+    if 2 <= k <= 4 and gap and top <= _holder(k, eps, fro):
+        # nullity judged at the block's own scale: a block that is merely tiny
+        # against the whole matrix is not singular
+        sv = np.linalg.svd(As, compute_uv=False)
+        d = int(np.count_nonzero(sv <= 10 * As.shape[0] * _U * float(np.linalg.norm(As, "fro"))))
+        if 1 <= d < k:
+            sure = sure | near
+    return sure, near & ~sure
+
+
+def _reason(
+    n: int, q: float, w: np.ndarray, cls: dict[str, np.ndarray], k: int, margins: tuple
+) -> str:
+    """One plain-language sentence for the report (``cls``: boolean class masks).
+
+    ``margins`` is ``(psi_k, distance_margin, margin_error_rad, worst)`` with
+    ``worst`` the most offending eigenvalue (or None).
+    """
+    psi_k, dm, err, worst = margins
+    cnt = {key: int(np.count_nonzero(val)) for key, val in cls.items()}
+    beta = q * np.pi / 2
+    if cnt["zero"] or cnt["sure_off"]:
+        text = (
+            f"{cnt['off']} of {n} eigenvalues lie in the unstable sector "
+            f"|arg lambda| <= {q:g}*pi/2"
+        )
+        if cnt["zero"]:
+            text += f" ({cnt['zero']} numerically zero)"
+        text += f"; the worst is {_fmt(worst)}"
+        if cnt["unsure_off"] + cnt["near"]:
+            text += (
+                f"; {cnt['unsure_off'] + cnt['near']} of them lie within their "
+                "rounding-error radius of the boundary, so the test is not reliable there"
+            )
+        return text
+    if cnt["near"] or cnt["unsure_off"]:
+        parts = []
+        if cnt["near"]:
+            parts.append(
+                f"{cnt['near']} eigenvalue(s) cannot be told from 0 within their "
+                "rounding-error radius (argument unknown)"
+            )
+        if cnt["unsure_off"]:
+            parts.append(
+                f"{cnt['unsure_off']} eigenvalue(s) lie in the sector |arg lambda| <= "
+                f"{q:g}*pi/2 but within their rounding-error radius of its boundary"
+            )
+        return (
+            "the eigen test cannot decide: " + " and ".join(parts)
+            + "; the test is not reliable there, and no other eigenvalue is unstable"
+        )
+    text = (
+        f"all {n} eigenvalues satisfy |arg lambda| > {q:g}*pi/2; the closest, "
+        f"{_fmt(w[k])}, has angular margin {psi_k - beta:.3g} rad (+- {err:.2g}) and "
+        f"relative distance {dm:.3g} to the unstable sector"
+    )
+    if cnt["uncertain"]:
+        text += (
+            f"; {cnt['uncertain']} eigenvalue(s) lie within their "
+            "rounding-error radius of the sector, so the test is not reliable there"
+        )
+    return text
+
+
+def _decoupled(As: np.ndarray, spec: Spectrum) -> tuple[np.ndarray, ...]:
+    """Eigenvalues, radii and zero classes, by irreducible diagonal blocks.
+
+    The strongly connected components of the graph of the non-zeros of ``As``
+    give an exact block-triangular form; its spectrum is the union of those of
+    the diagonal blocks, each analysed alone (a huge coupling between blocks
+    does not move any eigenvalue).  The backward error and norm of the whole
+    matrix are kept, so an eigenvalue tiny against ``||As||`` stays unresolved.
+    """
+    n = As.shape[0]
+    fro = float(np.linalg.norm(As, "fro"))
+    scale = (n * _U * fro, fro)
+    ncomp, labels = connected_components(csr_matrix(As != 0), directed=True, connection="strong")
+    parts = [np.arange(n)] if ncomp == 1 else [np.flatnonzero(labels == k) for k in range(ncomp)]
+    out: list[list[np.ndarray]] = [[], [], [], []]
+    for idx in parts:
+        sub = As[np.ix_(idx, idx)]
+        sp = spec if ncomp == 1 else spectrum(sub)
+        rad = error_radii(sub, sp, scale)
+        zero, near = _zeros(sub, sp.w, rad, scale)
+        for lst, val in zip(out, (sp.w, rad, zero, near), strict=True):
+            lst.append(val)
+    return tuple(np.concatenate(lst) for lst in out)
+
+
 def _report(
     As: np.ndarray, c: float, q: float, spec: Spectrum, zero_tol: float | None
 ) -> EigenReport:
     n = As.shape[0]
-    w = spec.w / c
-    fro = float(np.linalg.norm(As, "fro"))
-    radius = np.minimum(spec.kappa, 1.0 / np.sqrt(n * _U)) * (n * _U * fro) / c
-    if zero_tol is None:
-        sigma_min = float(np.linalg.svd(As, compute_uv=False)[-1])
-        singular = sigma_min <= 10 * n * _U * fro
-        is_zero = (np.abs(w) <= radius) & singular
-        if singular and not np.any(is_zero):
-            is_zero = np.abs(w) <= np.min(np.abs(w)) * (1 + 1e-12)
-    else:
-        is_zero = np.abs(w) <= float(zero_tol)
+    ws, radius, zero, near = _decoupled(As, spec)
+    if zero_tol is not None:
+        with np.errstate(over="ignore"):
+            zero = np.abs(ws) / c <= float(zero_tol)
+        near = np.zeros(n, dtype=bool)
     beta = q * np.pi / 2
-    psi = np.where(is_zero, 0.0, np.abs(np.angle(w)))
-    dist = np.where(is_zero, 0.0, sector_distance(w, q))
-    offending = is_zero | (psi <= beta)
-    rho = float(np.max(np.abs(w)))
-    margin_rad = float(np.min(psi) - beta)
+    unres = zero | near
+    psi = np.where(unres, 0.0, np.abs(np.angle(ws)))
+    dist = np.where(unres, 0.0, sector_distance(ws, q))
+    err = np.where(zero, 0.0, _angle_error(ws, radius))
+    point_off = ~unres & (psi <= beta)
+    # resolvably inside the sector, or computed exactly on its boundary (structural,
+    # e.g. an undamped oscillator at order 1)
+    sure_off = point_off & ((dist < -radius) | (psi == beta))
+    cls = {
+        "zero": zero,
+        "near": near,
+        "sure_off": sure_off,
+        "unsure_off": point_off & ~sure_off,
+        "uncertain": ~unres & (np.abs(dist) <= radius),
+        "off": unres | point_off,
+    }
+    decided = bool(np.any(zero) or np.any(cls["sure_off"])) or not (
+        np.any(near) or np.any(cls["unsure_off"])
+    )
+    stable = decided and not bool(np.any(cls["off"]))
+    rho_s = float(np.max(np.abs(ws)))
     dmin = float(np.min(dist))
-    distance_margin = dmin / rho if rho > 0 else 0.0
-    uncertain = (~is_zero) & (np.abs(dist) <= radius)
-    stable = not bool(np.any(offending))
-    order_idx = np.argsort(dist[offending])
-    unstable = w[offending][order_idx]
+    distance_margin = dmin / rho_s if rho_s > 0 else 0.0
+    margin_err = _margin_error(psi, err)
     k = int(np.argmin(dist))
-    if stable:
-        reason = (
-            f"all {n} eigenvalues satisfy |arg lambda| > {q:g}*pi/2; the closest, "
-            f"{_fmt(w[k])}, has angular margin {psi[k] - beta:.3g} rad and relative "
-            f"distance {distance_margin:.3g} to the unstable sector"
-        )
-        if np.any(uncertain):
-            reason += (
-                f"; {int(np.count_nonzero(uncertain))} eigenvalue(s) lie within their "
-                "rounding-error radius of the sector, so the test is not reliable there"
-            )
-    else:
-        nz = int(np.count_nonzero(is_zero))
-        reason = (
-            f"{int(np.count_nonzero(offending))} of {n} eigenvalues lie in the unstable "
-            f"sector |arg lambda| <= {q:g}*pi/2"
-        )
-        if nz:
-            reason += f" ({nz} numerically zero)"
-        reason += f"; the worst is {_fmt(unstable[0])}"
-        if np.any(uncertain & offending):
-            reason += (
-                f"; {int(np.count_nonzero(uncertain & offending))} of them lie within their "
-                "rounding-error radius of the boundary, so the test is not reliable there"
-            )
-    for arr in (w, radius, unstable):
+    w = ws / c
+    off = cls["off"]
+    unstable = w[off][np.argsort(dist[off], kind="stable")]
+    worst = unstable[0] if unstable.size else None
+    reason = _reason(n, q, w, cls, k, (psi[k], distance_margin, margin_err, worst))
+    rad = radius / c
+    unc = w[cls["uncertain"]]
+    for arr in (w, rad, unstable, unc):
         arr.setflags(write=False)
-    unc = w[uncertain]
-    unc.setflags(write=False)
     return EigenReport(
         order=q,
         eigenvalues=w,
         stable=stable,
-        margin_rad=margin_rad,
+        margin_rad=float(np.min(psi) - beta),
         distance_margin=distance_margin,
-        spectral_radius=rho,
+        spectral_radius=rho_s / c,
         unstable_eigenvalues=unstable,
-        n_zero=int(np.count_nonzero(is_zero)),
+        n_zero=int(np.count_nonzero(unres)),
         uncertain_eigenvalues=unc,
-        error_radius=radius,
+        error_radius=rad,
         reason=reason,
+        decided=decided,
+        margin_error_rad=margin_err,
     )
