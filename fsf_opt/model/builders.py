@@ -140,6 +140,10 @@ def spring_mass_chain(
     if count is not None:
         if not isinstance(count, int) or isinstance(count, bool) or count < 1:
             raise InputError(f"`count` must be an integer >= 1; got {count!r}")
+        for key, val, size in (("masses", masses, count), ("pads", pads, count)):
+            if val is not None and np.ndim(val) != 0 and np.size(val) != size:
+                raise InputError(f"`{key}` must be one number or a list of `count` = {count} "
+                                 f"numbers; got {np.size(val)}")
         if np.ndim(masses) == 0:
             masses = [float(masses)] * count
         if np.ndim(springs) == 0:
@@ -196,7 +200,8 @@ def _actuator_map(labels: Sequence[str], actuators: Sequence[str]) -> np.ndarray
     D = np.zeros((len(labels), max(1, len(actuators))))
     for j, a in enumerate(actuators):
         if a not in index:
-            raise InputError(f"unknown actuator DOF {a!r}; known labels start "
-                             f"{', '.join(list(labels)[:6])} ...")
+            raise InputError(f"`actuators`: unknown DOF label {a!r}; the labels run "
+                             f"{labels[0]}, {labels[1] if len(labels) > 1 else ''} ... "
+                             f"{labels[-1]}")
         D[index[a], j] = 1.0
     return D

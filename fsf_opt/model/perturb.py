@@ -23,7 +23,8 @@ def parameter_names(problem: Problem) -> tuple[str, ...]:
     return ("M", "K", "K_V") if problem.structure.is_viscoelastic else ("M", "K")
 
 
-def _check_pct(pct: float) -> float:
+def check_percentage(pct: float) -> float:
+    """``pct`` as a float in ``[0, 100)`` (the ``--robust`` percentage)."""
     pct = float(pct)
     if not np.isfinite(pct) or not 0 <= pct < 100:
         raise InputError(f"`--robust` must be a percentage in [0, 100); got {pct!r}")
@@ -32,7 +33,7 @@ def _check_pct(pct: float) -> float:
 
 def polytope_vertices(problem: Problem, pct: float) -> list[dict[str, float]]:
     """Every corner of the scaling box, as ``{"M": 1.05, "K": 0.95, ...}``."""
-    pct = _check_pct(pct)
+    pct = check_percentage(pct)
     names = parameter_names(problem)
     return [dict(zip(names, (1 + s * pct / 100 for s in signs), strict=True))
             for signs in itertools.product((-1.0, 1.0), repeat=len(names))]
@@ -41,7 +42,7 @@ def polytope_vertices(problem: Problem, pct: float) -> list[dict[str, float]]:
 def sample_scalings(problem: Problem, pct: float, count: int, seed: int
                     ) -> list[dict[str, float]]:
     """``count`` seeded uniform samples inside the scaling box."""
-    pct = _check_pct(pct)
+    pct = check_percentage(pct)
     names = parameter_names(problem)
     u = np.random.default_rng(seed).uniform(-1, 1, size=(count, len(names)))
     return [dict(zip(names, (1 + x * pct / 100 for x in row), strict=True)) for row in u]

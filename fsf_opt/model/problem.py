@@ -24,11 +24,20 @@ A problem file has the sections (all documented in the README and in
     The thesis method: ``sensors``, ``orders``, ``retained_modes``, optional
     ``reduced_sensors`` (Eq 177-186 before the fractional transform).
 ``[realisation]``
-    ``band`` (rad/s) and ``sections`` of the Oustaloup filters.
+    ``band`` (rad/s) and ``sections`` (1 to 200) of the Oustaloup filters.
+``[family]``
+    ``parameter``, ``default``, ``min``, ``max`` (at most 1000) of a parametrised
+    problem, selected as ``NAME:N``.
+
+Orders: every order of a problem (``structure.b``, ``sensors.orders``,
+``baseline.orders``) must be a multiple of the base order ``1/n`` (``fractional.n``,
+1 to 24) below 2; the base order is never refined silently.  The sections are read
+and validated by :mod:`fsf_opt.model.problem_sections`.
 """
 
 from __future__ import annotations
 
+import string
 import sys
 from dataclasses import dataclass, field
 from fractions import Fraction
@@ -38,9 +47,9 @@ from typing import Any
 import numpy as np
 
 from fsf_opt._errors import FsfError, InputError, ProblemFileError
-from fsf_opt.model.builders import euler_bernoulli_beam, spring_mass_chain
+from fsf_opt.model import problem_sections as ps
 from fsf_opt.model.calibration import Calibration, calibrate
-from fsf_opt.model.orders import parse_order
+from fsf_opt.model.problem_sections import CALIBRATE, with_modal_damping
 from fsf_opt.model.structure import Structure
 
 if sys.version_info >= (3, 11):
@@ -48,7 +57,14 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-CALIBRATE = "calibrate"
+__all__ = ["CALIBRATE", "Problem", "family_bounds", "find_problem", "initial_covariance",
+           "load_problem", "problem_from_dict", "with_modal_damping"]
+
+#: Largest ``family.max`` a problem file may declare (a family size above it makes
+#: models whose design and certificate take hours).
+MAX_FAMILY_SIZE = 1000
+#: The placeholders of a family's label templates.
+PLACEHOLDERS = ("N", "mid", "tip")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -90,15 +106,34 @@ def find_problem(name_or_path: str) -> Path:
     from problems import shipped_problems
 
     p = Path(name_or_path)
-    if p.suffix == ".toml" or p.exists():
+    if p.suffix == ".toml" or p.exists() or p.is_symlink():
+        try:
+            p.stat()
+        except FileNotFoundError:
+            raise ProblemFileError(f"problem file {str(p)!r} does not exist") from None
+        except OSError as exc:
+            raise ProblemFileError(f"problem file {str(p)!r}: {exc.strerror or exc}") from None
+        if p.is_dir():
+            raise ProblemFileError(f"problem file {str(p)!r} is a directory, not a .toml file")
         if not p.is_file():
-            raise ProblemFileError(f"problem file {str(p)!r} does not exist")
+            raise ProblemFileError(f"problem file {str(p)!r} is not a regular file")
         return p
     shipped = shipped_problems()
     if name_or_path in shipped:
         return shipped[name_or_path]
     raise ProblemFileError(f"unknown problem {name_or_path!r}; shipped problems: "
                            f"{', '.join(shipped)} (or give a path to a .toml file)")
+
+
+def read_toml(path: Path) -> dict:
+    """Parse a TOML file (a UTF-8 byte-order mark is allowed)."""
+    try:
+        return tomllib.loads(path.read_bytes().decode("utf-8-sig"))
+    except OSError as exc:
+        raise ProblemFileError(f"cannot read problem file {str(path)!r}: "
+                               f"{exc.strerror or exc}") from None
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
+        raise ProblemFileError(f"{path.name}: malformed TOML ({exc})") from None
 
 
 def load_problem(name_or_path: str) -> Problem:
@@ -113,10 +148,7 @@ def load_problem(name_or_path: str) -> Problem:
     """
     base, size = split_size(name_or_path)
     path = find_problem(base)
-    try:
-        data = tomllib.loads(path.read_text())
-    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
-        raise ProblemFileError(f"{path.name}: malformed TOML ({exc})") from None
+    data = read_toml(path)
     try:
         data, name = apply_family(data, size, path.stem)
         return problem_from_dict(data, name=name, path=str(path))
@@ -150,13 +182,8 @@ def apply_family(data: dict, size: int | None, stem: str) -> tuple[dict, str]:
             raise ProblemFileError(f"problem {stem!r} has no [family] section, so it takes no "
                                    f"size suffix ':{size}'")
         return data, str(data.get("name", stem))
-    if not isinstance(fam, dict) or not {"parameter", "default"} <= set(fam):
-        raise ProblemFileError("[family] needs `parameter` and `default`")
-    extra = set(fam) - {"parameter", "default", "min", "max"}
-    if extra:
-        raise ProblemFileError(f"unknown field(s) in [family]: {', '.join(sorted(extra))}")
+    lo, hi = _family_range(fam)
     N = int(fam["default"]) if size is None else size
-    lo, hi = int(fam.get("min", 1)), int(fam.get("max", 10**6))
     if not lo <= N <= hi:
         raise InputError(f"size {N} of {stem!r} must lie in [{lo}, {hi}] (`family.min`, "
                          "`family.max`)")
@@ -167,129 +194,52 @@ def apply_family(data: dict, size: int | None, stem: str) -> tuple[dict, str]:
                      ("baseline", "sensors"), ("baseline", "reduced_sensors")):
         vals = out.get(sec, {}).get(key)
         if isinstance(vals, list):
-            out[sec][key] = [v.format(**fmt) if isinstance(v, str) else v for v in vals]
+            out[sec][key] = [_fill(v, fmt, f"{sec}.{key}") if isinstance(v, str) else v
+                             for v in vals]
     name = f"{out.get('name', stem)}:{N}"
     out["name"] = name
     return out, name
 
 
-_SECTION_KEYS = {
-    "calibration": {"targets", "initial", "rtol"},
-    "fractional": {"n"},
-    "weights": {"Q", "R", "X0", "damping_ratio"},
-    "sensors": {"candidates", "orders", "budget"},
-    "baseline": {"sensors", "orders", "retained_modes", "reduced_sensors"},
-    "realisation": {"band", "sections"},
-}
-
-
-def _section(data: dict, key: str, *, required: bool = False) -> dict:
-    sec = data.get(key, {})
-    if required and key not in data:
-        raise ProblemFileError(f"missing section [{key}]")
-    if not isinstance(sec, dict):
-        raise ProblemFileError(f"[{key}] must be a table")
-    extra = set(sec) - _SECTION_KEYS.get(key, set(sec))
+def _family_range(fam: Any) -> tuple[int, int]:
+    """``(family.min, family.max)``, checked: integers, ``1 <= min <= max <=``
+    :data:`MAX_FAMILY_SIZE`."""
+    if not isinstance(fam, dict) or not {"parameter", "default"} <= set(fam):
+        raise ProblemFileError("[family] needs `parameter` and `default`")
+    extra = set(fam) - {"parameter", "default", "min", "max"}
     if extra:
-        raise ProblemFileError(f"unknown field(s) in [{key}]: {', '.join(sorted(extra))}; "
-                               f"known: {', '.join(sorted(_SECTION_KEYS[key]))}")
-    return sec
+        raise ProblemFileError(f"unknown field(s) in [family]: {', '.join(sorted(extra))}")
+    lo, hi = fam.get("min", 1), fam.get("max", MAX_FAMILY_SIZE)
+    for key, v in (("min", lo), ("max", hi), ("default", fam["default"])):
+        if not isinstance(v, int) or isinstance(v, bool):
+            raise ProblemFileError(f"`family.{key}` must be an integer; got {v!r}")
+    if not 1 <= lo <= hi <= MAX_FAMILY_SIZE:
+        raise InputError(f"`family.min`, `family.max` must satisfy 1 <= min <= max <= "
+                         f"{MAX_FAMILY_SIZE}; got {lo}, {hi}")
+    return lo, hi
 
 
-def _matrix(sec: dict, key: str, where: str) -> np.ndarray | None:
-    if key not in sec:
-        return None
+def _fill(template: str, fmt: dict, field_name: str) -> str:
+    """A label template such as ``"y{mid}"`` with the placeholders filled in."""
+    for _, key, spec, conv in string.Formatter().parse(template):
+        if key is not None and (key not in fmt or spec or conv):
+            known = ", ".join("{" + k + "}" for k in PLACEHOLDERS)
+            raise ProblemFileError(f"`{field_name}` entry {template!r} uses the unknown "
+                                   f"placeholder {{{key}}}; known: {known}")
     try:
-        arr = np.array(sec[key], dtype=float)
-    except (TypeError, ValueError):
-        raise ProblemFileError(f"`{where}.{key}` must be a matrix of numbers (list of rows)") \
-            from None
-    if arr.ndim != 2:
-        raise ProblemFileError(f"`{where}.{key}` must be a matrix (list of equal-length rows)")
-    return arr
+        return template.format(**fmt)
+    except (ValueError, IndexError, KeyError):
+        raise ProblemFileError(f"`{field_name}` entry {template!r} is not a valid label "
+                               "template (write braces as {{ and }})") from None
 
 
-def _build_structure(sec: dict, params: dict[str, float]) -> Structure:
-    kind = sec.get("kind", "matrices")
-    known = {
-        "matrices": {"kind", "M", "K", "D", "C", "K_V", "b", "dof_labels", "actuator_labels"},
-        "chain": {"kind", "masses", "springs", "ground_springs", "pads", "b", "actuators",
-                  "count"},
-        "beam": {"kind", "elements", "length", "E", "I", "rho", "area", "root_translational",
-                 "root_rotational", "tip_mass", "tip_inertia", "actuators", "clamped"},
-    }
-    if kind not in known:
-        raise ProblemFileError(f"`structure.kind` must be one of {sorted(known)}; got {kind!r}")
-    extra = set(sec) - known[kind]
-    if extra:
-        raise ProblemFileError(f"unknown field(s) in [structure] (kind {kind!r}): "
-                               f"{', '.join(sorted(extra))}")
-
-    def value(key: str, default: Any = None) -> Any:
-        v = sec.get(key, default)
-        return params[key] if v == CALIBRATE else v
-
-    try:
-        if kind == "matrices":
-            for key in ("M", "K", "D"):
-                if key not in sec:
-                    raise ProblemFileError(f"missing field `structure.{key}`")
-            return Structure(M=_matrix(sec, "M", "structure"), K=_matrix(sec, "K", "structure"),
-                             D=_matrix(sec, "D", "structure"), C=_matrix(sec, "C", "structure"),
-                             K_V=_matrix(sec, "K_V", "structure"), b=sec.get("b"),
-                             dof_labels=tuple(sec.get("dof_labels", ())),
-                             actuator_labels=tuple(sec.get("actuator_labels", ())))
-        if kind == "chain":
-            return spring_mass_chain(masses=value("masses"), springs=value("springs"),
-                                     ground_springs=sec.get("ground_springs"),
-                                     pads=sec.get("pads"), b=sec.get("b"),
-                                     actuators=tuple(sec.get("actuators", ())),
-                                     count=sec.get("count"))
-        for key in ("elements", "length", "E", "I", "rho", "area"):
-            if key not in sec:
-                raise ProblemFileError(f"missing field `structure.{key}` (beam)")
-        return euler_bernoulli_beam(
-            elements=sec["elements"], length=value("length"),
-            EI=float(value("E")) * float(value("I")),
-            rhoA=float(value("rho")) * float(value("area")),
-            root_translational=value("root_translational", 0.0),
-            root_rotational=value("root_rotational", 0.0),
-            tip_mass=value("tip_mass", 0.0), tip_inertia=value("tip_inertia", 0.0),
-            actuators=tuple(sec.get("actuators", ())), clamped=bool(sec.get("clamped", False)))
-    except (TypeError, ValueError) as exc:
-        if isinstance(exc, FsfError):
-            raise
-        raise ProblemFileError(f"[structure]: {exc}") from None
-
-
-def _weights(sec: dict, s: Structure) -> tuple[np.ndarray, np.ndarray]:
-    N, m = s.n_dof, s.n_inputs
-    q = sec.get("Q", "blkdiag(K, M)")
-    if isinstance(q, str):
-        if q.replace(" ", "") != "blkdiag(K,M)":
-            raise ProblemFileError(f"`weights.Q` must be \"blkdiag(K, M)\" or a {2 * N}x{2 * N} "
-                                   f"matrix; got {q!r}")
-        Q = np.block([[s.K, np.zeros((N, N))], [np.zeros((N, N)), s.M]])
-    else:
-        Q = _matrix(sec, "Q", "weights")
-        if Q.shape != (2 * N, 2 * N):
-            raise InputError(f"`weights.Q` must be {2 * N}x{2 * N}; got {Q.shape}")
-    r = sec.get("R", 1.0)
-    if isinstance(r, int | float) and not isinstance(r, bool):
-        if not np.isfinite(r) or r <= 0:
-            raise InputError(f"`weights.R` must be positive; got {r!r}")
-        R = float(r) * np.eye(m)
-    else:
-        R = _matrix(sec, "R", "weights")
-        if R is None or R.shape != (m, m):
-            raise InputError(f"`weights.R` must be a positive number or a {m}x{m} matrix")
-    return Q, R
-
-
-def _orders(values: Any, field_name: str) -> tuple[Fraction, ...]:
-    if not isinstance(values, list):
-        raise ProblemFileError(f"`{field_name}` must be a list of orders such as [\"1/2\", \"1\"]")
-    return tuple(parse_order(v, name=field_name) for v in values)
+def family_bounds(name_or_path: str) -> tuple[int, int]:
+    """``(family.min, family.max)`` of a parametrised problem, without building it."""
+    path = find_problem(split_size(name_or_path)[0])
+    fam = read_toml(path).get("family")
+    if fam is None:
+        raise ProblemFileError(f"problem {path.stem!r} has no [family] section")
+    return _family_range(fam)
 
 
 def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> Problem:
@@ -302,117 +252,82 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
     if extra:
         raise ProblemFileError(f"unknown top-level key(s) {', '.join(sorted(extra))}; known: "
                                f"{', '.join(sorted(known))}")
-    ssec = _section(data, "structure", required=True)
-    to_calibrate = [k for k, v in ssec.items() if v == CALIBRATE]
-    calib = None
-    csec = _section(data, "calibration")
-    if to_calibrate:
-        if "targets" not in csec:
-            raise ProblemFileError(f"fields {to_calibrate} say \"calibrate\" but "
-                                   "`calibration.targets` is missing")
-        calib = calibrate(lambda p: _build_structure(ssec, p), names=to_calibrate,
-                          targets=csec["targets"], initial=csec.get("initial"),
-                          rtol=float(csec.get("rtol", 1e-9)))
-        structure = calib.structure
-    else:
-        if csec:
-            raise ProblemFileError("[calibration] is given but no structure field says "
-                                   "\"calibrate\"")
-        structure = _build_structure(ssec, {})
-    structure = _with_name(structure, str(data.get("name", name)))
-    fsec = _section(data, "fractional")
-    n = fsec.get("n", 2)
-    if not isinstance(n, int) or isinstance(n, bool) or n < 1:
-        raise InputError(f"`fractional.n` must be an integer >= 1; got {n!r}")
-    wsec = _section(data, "weights")
-    Q, R = _weights(wsec, structure)
+    n = ps.base_order_n(ps.section(data, "fractional"))
+    structure, calib = _structure(data)
+    structure = ps.with_name(structure, str(data.get("name", name)))
+    if structure.b is not None:
+        ps.check_on_grid(structure.b, n, "structure.b")
+    wsec = ps.section(data, "weights")
+    Q, R = ps.weights(wsec, structure)
     x0 = wsec.get("X0", "identity")
-    _check_x0(x0, structure)
+    ps.check_x0(x0, structure)
     zeta = float(wsec.get("damping_ratio", 0.0))
     if not 0 <= zeta < 1:
         raise InputError(f"`weights.damping_ratio` must lie in [0, 1); got {zeta}")
     if zeta > 0:
         structure = with_modal_damping(structure, zeta)
-    sens = _section(data, "sensors")
-    cand = _expand_labels(sens.get("candidates", list(structure.dof_labels)), structure,
-                          "sensors.candidates")
-    grid = tuple(Fraction(k, n) for k in range(2 * n))
-    orders = _orders(sens["orders"], "sensors.orders") if "orders" in sens else grid
-    budget = sens.get("budget", 1)
-    if not isinstance(budget, int) or isinstance(budget, bool) or budget < 1:
-        raise InputError(f"`sensors.budget` must be an integer >= 1; got {budget!r}")
-    if budget > len(cand):
-        raise InputError(f"`sensors.budget` = {budget} exceeds the {len(cand)} candidate DOFs")
-    base = dict(_section(data, "baseline"))
-    for key in ("sensors", "reduced_sensors"):
-        for c in base.get(key, ()):
-            structure.dof_index(c)
-    if "orders" in base:
-        base["orders"] = _orders(base["orders"], "baseline.orders")
-    rsec = _section(data, "realisation")
+    cand, orders, budget = _sensors(ps.section(data, "sensors"), structure, n)
+    base = _baseline(ps.section(data, "baseline"), structure, n)
+    rsec = ps.section(data, "realisation")
     band = rsec.get("band", [0.1, 100.0])
     if (not isinstance(band, list) or len(band) != 2
             or not all(isinstance(b, int | float) for b in band) or not 0 < band[0] < band[1]):
         raise InputError(f"`realisation.band` must be [low, high] rad/s with 0 < low < high; "
                          f"got {band!r}")
-    sections = rsec.get("sections", 9)
-    if not isinstance(sections, int) or sections < 1:
-        raise InputError(f"`realisation.sections` must be an integer >= 1; got {sections!r}")
     return Problem(name=str(data.get("name", name)), title=str(data.get("title", name)),
                    structure=structure, n=n, Q=Q, R=R, X0_spec=x0, damping_ratio=zeta,
                    candidates=cand, orders=orders, budget=budget, baseline=base,
-                   band=(float(band[0]), float(band[1])), sections=sections,
+                   band=(float(band[0]), float(band[1])),
+                   sections=ps.sections(rsec.get("sections", 9)),
                    calibration=calib, source=str(data.get("source", "")), path=path)
 
 
-def _expand_labels(values: Any, s: Structure, field_name: str) -> tuple[str, ...]:
-    """DOF labels, with shell patterns such as ``"y*"`` expanded in DOF order."""
-    import fnmatch
-
-    if not isinstance(values, list):
-        raise ProblemFileError(f"`{field_name}` must be a list of DOF labels")
-    out: list[str] = []
-    for v in values:
-        if any(ch in str(v) for ch in "*?["):
-            hits = [lab for lab in s.dof_labels if fnmatch.fnmatchcase(lab, str(v))]
-            if not hits:
-                raise InputError(f"`{field_name}` pattern {v!r} matches no DOF label")
-            out += [h for h in hits if h not in out]
-        else:
-            s.dof_index(v)
-            if v not in out:
-                out.append(str(v))
-    return tuple(out)
-
-
-def _check_x0(x0: Any, s: Structure) -> None:
-    if x0 in ("identity", "modal"):
-        return
-    if isinstance(x0, dict) and set(x0) == {"impulse"} and isinstance(x0["impulse"], list) \
-            and x0["impulse"]:
-        for d in x0["impulse"]:
-            s.dof_index(d)
-        return
-    raise InputError(f"`weights.X0` must be \"identity\", \"modal\" or {{impulse = [DOFs]}}; "
-                     f"got {x0!r}")
+def _structure(data: dict) -> tuple[Structure, Calibration | None]:
+    """The structure, calibrated if some of its fields say ``"calibrate"``."""
+    ssec = ps.section(data, "structure", required=True)
+    to_calibrate = [k for k, v in ssec.items() if v == CALIBRATE]
+    csec = ps.section(data, "calibration")
+    if not to_calibrate:
+        if csec:
+            raise ProblemFileError("[calibration] is given but no structure field says "
+                                   "\"calibrate\"")
+        return ps.build_structure(ssec, {}), None
+    if "targets" not in csec:
+        raise ProblemFileError(f"fields {to_calibrate} say \"calibrate\" but "
+                               "`calibration.targets` is missing")
+    # every other field is checked (and named) before the solver runs
+    ps.build_structure(ssec, dict.fromkeys(to_calibrate, 1.0))
+    calib = calibrate(lambda p: ps.build_structure(ssec, p), names=to_calibrate,
+                      targets=csec["targets"], initial=csec.get("initial"),
+                      rtol=float(csec.get("rtol", 1e-9)))
+    return calib.structure, calib
 
 
-def with_modal_damping(s: Structure, zeta: float) -> Structure:
-    """Add inherent modal damping ``C += M Phi diag(2 zeta omega) Phi^T M`` (mass-normalised
-    modes ``Phi``), the optional ``weights.damping_ratio`` of a problem file."""
-    from scipy.linalg import eigh
+def _sensors(sens: dict, structure: Structure, n: int) -> tuple[tuple, tuple, int]:
+    """``(candidates, orders, budget)`` of ``[sensors]``."""
+    cand = ps.expand_labels(sens.get("candidates", list(structure.dof_labels)), structure,
+                            "sensors.candidates")
+    grid = tuple(Fraction(k, n) for k in range(2 * n))
+    orders = ps.orders(sens["orders"], "sensors.orders", n) if "orders" in sens else grid
+    budget = sens.get("budget", 1)
+    if not isinstance(budget, int) or isinstance(budget, bool) or budget < 1:
+        raise InputError(f"`sensors.budget` must be an integer >= 1; got {budget!r}")
+    if budget > len(cand):
+        raise InputError(f"`sensors.budget` = {budget} exceeds the {len(cand)} candidate DOFs")
+    return cand, orders, budget
 
-    lam, phi = eigh(s.K, s.M)
-    om = np.sqrt(np.clip(lam, 0.0, None))
-    Mphi = s.M @ phi
-    C = s.C + (Mphi * (2 * zeta * om)) @ Mphi.T
-    return Structure(M=s.M, K=s.K, D=s.D, C=0.5 * (C + C.T), K_V=s.K_V, b=s.b,
-                     dof_labels=s.dof_labels, actuator_labels=s.actuator_labels, name=s.name)
 
-
-def _with_name(s: Structure, name: str) -> Structure:
-    return Structure(M=s.M, K=s.K, D=s.D, C=s.C, K_V=s.K_V, b=s.b, dof_labels=s.dof_labels,
-                     actuator_labels=s.actuator_labels, name=name)
+def _baseline(sec: dict, structure: Structure, n: int) -> dict:
+    """``[baseline]`` with its labels, orders and ``retained_modes`` checked."""
+    base = dict(sec)
+    for key in ("sensors", "reduced_sensors"):
+        if key in base:
+            ps.expand_labels(base[key], structure, f"baseline.{key}")
+    if "orders" in base:
+        base["orders"] = ps.orders(base["orders"], "baseline.orders", n)
+    if "retained_modes" in base:
+        ps.retained_modes(base["retained_modes"], structure)
+    return base
 
 
 def initial_covariance(problem: Problem) -> np.ndarray:
