@@ -78,8 +78,11 @@ def constraint_callback(problem):
 
 
 def iteration_callback(nv: int, nc: int, on_iteration: Callable[[np.ndarray], None]):
-    """IPOPT's per-iteration callback: ``on_iteration(z)`` at every accepted iterate."""
+    """IPOPT's per-iteration callback: ``on_iteration(z)`` at every accepted iterate; it
+    asks IPOPT to stop (``User_Requested_Stop``) once a SIGINT arrived."""
     import casadi as ca
+
+    from fsf_opt._interrupt import requested
 
     class _Iteration(ca.Callback):
         def __init__(self):
@@ -103,6 +106,8 @@ def iteration_callback(nv: int, nc: int, on_iteration: Callable[[np.ndarray], No
             return ca.Sparsity.dense(rows.get(ca.nlpsol_out(i), 0), 1)
 
         def eval(self, arg):
+            if requested():
+                return [1]
             on_iteration(np.asarray(arg[0]).ravel())
             return [0]
 

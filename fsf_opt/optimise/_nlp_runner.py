@@ -7,6 +7,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
+from fsf_opt._interrupt import inside_solver
 from fsf_opt.optimise._callbacks import build_solver
 from fsf_opt.optimise._nlp_problem import NlpProblem
 
@@ -61,7 +62,8 @@ class IpoptRunner:
                 opts["acceptable_tol"] = max(float(opts["acceptable_tol"]), 10 * mu)
             solver, keep = build_solver(problem, opts, on_iteration)
             for attempt in range(self.max_restarts + 1):
-                sol = solver(x0=z, **bounds)
+                with inside_solver():  # a SIGINT stops IPOPT, then raises here
+                    sol = solver(x0=z, **bounds)
                 stats = solver.stats()
                 status = str(stats.get("return_status", "Unknown"))
                 self.iterations += int(stats.get("iter_count", 0))

@@ -103,10 +103,14 @@ def run_sweep(func: Callable[[Any], Any], tasks: Sequence[Any], *,
     try:
         futures = client.map(func, tasks, pure=False)
         results = []
-        for i, f in enumerate(futures):
-            results.append(f.result())
-            if progress:
-                progress(i + 1, total)
+        try:
+            for i, f in enumerate(futures):
+                results.append(f.result())
+                if progress:
+                    progress(i + 1, total)
+        except KeyboardInterrupt:  # Ctrl-C: nothing keeps running on the cluster
+            client.cancel(futures)
+            raise
         return results
     finally:
         client.close()
