@@ -1,14 +1,30 @@
-"""Atomic JSON and file output: a failed run never destroys earlier results."""
+"""Output of fsf-opt: atomic artefact sets and the output-directory check.
+
+Every command checks its output directory with :func:`check_output_dir` before it
+computes anything, renders its artefacts to bytes, and writes them with
+:func:`write_artefacts`: each file goes to a temporary name first and all of them
+are renamed into place last, so a failure at any point leaves either the complete
+old set or the complete new set.  Files are created with the user's umask (0644
+under the usual umask 022), not the 0600 of :func:`tempfile.mkstemp`.
+"""
 
 from __future__ import annotations
 
+import errno
 import json
 import os
+import shutil
 import tempfile
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from fsf_opt._errors import InputError
+
+#: Longest file or directory name accepted in an output path (POSIX ``NAME_MAX``).
+NAME_MAX = 255
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -31,22 +47,174 @@ def to_jsonable(obj: Any) -> Any:
     return obj
 
 
-def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
-    """Write ``data`` to ``path`` via a temporary file and ``os.replace``."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    raw = data.encode() if isinstance(data, str) else data
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+def json_bytes(obj: Any) -> bytes:
+    """``obj`` as indented JSON (numpy values converted), UTF-8 encoded."""
+    return (json.dumps(to_jsonable(obj), indent=2) + "\n").encode()
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _os_reason(exc: OSError) -> str:
+    if exc.errno == errno.ELOOP:
+        return "it is a symlink loop"
+    if exc.errno == errno.ENAMETOOLONG:
+        return "a name in it is too long"
+    return exc.strerror or str(exc)
+
+
+def check_output_dir(path: str | os.PathLike, option: str = "--out") -> Path:
+    """Check, without writing anything, that ``path`` can be used as an output directory.
+
+    It must be an existing writable directory, or creatable: its nearest existing
+    ancestor is a writable directory, no component is longer than
+    :data:`NAME_MAX` characters and no symlink in it loops.
+
+    Parameters
+    ----------
+    path
+        The directory.
+    option
+        How the user gave it (named in the message).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    InputError
+        With a one-line message naming ``option``, the path and what is wrong.
+    """
+    p = Path(path)
+    where = f"`{option}` {str(p)!r}"
+    for part in p.parts:
+        if len(os.fsencode(part)) > NAME_MAX:
+            raise InputError(f"{where}: the name {part[:20]}... has {len(part)} characters; "
+                             f"at most {NAME_MAX} are allowed")
+    probe = p
+    while True:
+        try:
+            probe.stat()
+        except (FileNotFoundError, NotADirectoryError):
+            if probe.is_symlink():
+                raise InputError(f"{where}: {str(probe)!r} is a dangling symlink") from None
+            if probe.parent == probe:
+                raise InputError(f"{where}: no existing parent directory") from None
+            probe = probe.parent
+            continue
+        except OSError as exc:
+            raise InputError(f"{where}: {_os_reason(exc)}") from None
+        break
+    if not os.path.isdir(probe):
+        what = "is a file, not a directory" if probe == p else f"has the file {str(probe)!r} " \
+                                                               "as a parent"
+        raise InputError(f"{where} {what}")
+    try:  # os.access is not enough (root, read-only mounts): try a temporary file
+        fd, tmp = tempfile.mkstemp(prefix=".fsf-opt-probe.", dir=probe)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        raise InputError(f"{where}: cannot write into {str(probe)!r} "
+                         f"({_os_reason(exc)})") from None
+    return p
+
+
+def _temp_in(directory: Path, name: str, data: bytes, mode: int) -> str:
+    fd, tmp = tempfile.mkstemp(prefix=f".{name}.", suffix=".tmp", dir=directory)
     try:
         with os.fdopen(fd, "wb") as fh:
-            fh.write(raw)
-        os.replace(tmp, path)
+            fh.write(data)
+        os.chmod(tmp, mode)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
-    return path
+    return tmp
+
+
+def _backup(target: Path) -> str | None:
+    """A hard link (or copy) of an existing ``target``, to restore it on failure."""
+    if not target.exists():
+        return None
+    fd, bak = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".bak", dir=target.parent)
+    os.close(fd)
+    os.unlink(bak)
+    try:
+        os.link(target, bak)
+    except OSError:
+        shutil.copy2(target, bak)
+    return bak
+
+
+def write_artefacts(out_dir: str | os.PathLike, files: Mapping[str, bytes | str]
+                    ) -> dict[str, Path]:
+    """Write a set of files into ``out_dir`` so that they are replaced together.
+
+    Every file is written to a temporary name in ``out_dir`` first; only when all
+    of them are written are they renamed into place.  If a rename fails, the files
+    already replaced are restored, so ``out_dir`` holds either the complete old set
+    or the complete new set.
+
+    Parameters
+    ----------
+    out_dir
+        The directory (created, with its parents, if missing).
+    files
+        ``{file name: content}``; ``str`` content is UTF-8 encoded.
+
+    Returns
+    -------
+    dict of str to pathlib.Path
+        The written paths, by file name.
+
+    Raises
+    ------
+    InputError
+        When the directory or a file cannot be written (nothing is replaced).
+    """
+    out = Path(out_dir)
+    mode = 0o666 & ~_umask()
+    temps: dict[str, str] = {}
+    done: list[tuple[Path, str | None, bool]] = []  # target, its backup, replaced yet
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        for name, data in files.items():
+            raw = data.encode() if isinstance(data, str) else bytes(data)
+            temps[name] = _temp_in(out, name, raw, mode)
+        for name, tmp in temps.items():
+            target = out / name
+            done.append((target, _backup(target), False))
+            os.replace(tmp, target)
+            done[-1] = (target, done[-1][1], True)
+    except BaseException as exc:
+        for target, bak, replaced in reversed(done):
+            if replaced and bak is None:
+                target.unlink(missing_ok=True)
+            elif replaced:
+                os.replace(bak, target)
+            elif bak is not None:
+                Path(bak).unlink(missing_ok=True)
+        for tmp in temps.values():
+            Path(tmp).unlink(missing_ok=True)
+        if isinstance(exc, OSError):
+            raise InputError(f"cannot write into {str(out)!r}: {_os_reason(exc)}") from None
+        raise
+    for _, bak, _ in done:
+        if bak is not None:
+            Path(bak).unlink(missing_ok=True)
+    return {name: out / name for name in files}
+
+
+def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:
+    """Write ``data`` to ``path`` via a temporary file and ``os.replace``."""
+    path = Path(path)
+    return write_artefacts(path.parent, {path.name: data})[path.name]
 
 
 def write_json(path: str | os.PathLike, obj: Any) -> Path:
     """Write ``obj`` as indented JSON, atomically."""
-    return write_atomic(path, json.dumps(to_jsonable(obj), indent=2) + "\n")
+    return write_atomic(path, json_bytes(obj))

@@ -122,14 +122,16 @@ def test_cli_certify_bad_input(tmp_path, capsys, content, match):
     assert (good.parent / "certificate.json").read_text() == before
 
 
-def test_user_channel_off_the_problem_grid_refines_the_base_order(two_dof):
-    # a D^(1/3) channel on a base-1/2 problem: the ideal loop is posed with base 1/6
+def test_user_channel_off_the_problem_grid_is_rejected(two_dof):
+    # the order rule (README, "Orders"): a D^(1/3) channel on a base-1/2 problem is an error
+    # (it used to refine the base order to 1/6 silently)
+    from fsf_opt._errors import InputError
     from fsf_opt.fractional.design import Design
 
     d = Design(problem="two_dof", method="user", channels=[("w1", "1/3"), ("w1", "1")],
                gain=[[0.0, 0.1], [0.0, 0.0]])
-    cert = certify_design(two_dof, d, loop="ideal")
-    assert cert.base_order.denominator == 6 and cert.verdict == "certified"
+    with pytest.raises(InputError, match=r"`channels\[0\].order` 1/3 is off the base grid"):
+        certify_design(two_dof, d, loop="ideal")
 
 
 def test_cli_certify_missing_file(capsys):

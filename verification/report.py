@@ -82,6 +82,11 @@ def markdown(
 
 def pole_map(cert: DesignCertificate, path: str | Path) -> Path:
     """Write the two-panel pole map (PNG, atomically)."""
+    return write_atomic(path, pole_map_png(cert))
+
+
+def pole_map_png(cert: DesignCertificate) -> bytes:
+    """The two-panel pole map as PNG bytes."""
     import io
 
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -146,21 +151,21 @@ def pole_map(cert: DesignCertificate, path: str | Path) -> Path:
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
-    return write_atomic(path, buf.getvalue())
+    return buf.getvalue()
 
 
 def write_report(
     cert: DesignCertificate, out_dir: str | Path, *, design_path: str = ""
 ) -> dict[str, Path]:
-    """Write ``certificate.json``, ``certificate.md`` and ``poles.png`` into ``out_dir``."""
-    from fsf_opt._io import write_json
+    """Write ``certificate.json``, ``certificate.md`` and ``poles.png`` into ``out_dir``,
+    replaced together (:func:`fsf_opt._io.write_artefacts`): all three are rendered
+    before any is written."""
+    from fsf_opt._io import json_bytes, write_artefacts
 
-    out = Path(out_dir)
-    paths = {
-        "json": write_json(out / "certificate.json", cert.to_dict()),
-        "plot": pole_map(cert, out / "poles.png"),
-    }
-    paths["markdown"] = write_atomic(
-        out / "certificate.md", markdown(cert, design_path=design_path)
-    )
-    return paths
+    paths = write_artefacts(out_dir, {
+        "certificate.json": json_bytes(cert.to_dict()),
+        "certificate.md": markdown(cert, design_path=design_path),
+        "poles.png": pole_map_png(cert),
+    })
+    return {"json": paths["certificate.json"], "plot": paths["poles.png"],
+            "markdown": paths["certificate.md"]}

@@ -22,8 +22,9 @@ from pathlib import Path
 
 import numpy as np
 
-from fsf_opt._errors import FsfError
-from fsf_opt._io import to_jsonable, write_atomic, write_json
+from fsf_opt._errors import FsfError, InputError
+from fsf_opt._io import check_output_dir, json_bytes, to_jsonable, write_artefacts
+from fsf_opt.commands._checks import check_scheduler
 from fsf_opt.commands._progress import ProgressBar
 
 DEFAULT_PROBLEMS = ("two_dof", "two_dof_viscoelastic", "abe_beam")
@@ -37,8 +38,10 @@ def applicable_methods(problem) -> list[str]:
     return [m for m in METHODS if m != "reduced" or problem.baseline.get("reduced_sensors")]
 
 
-def bench_row(problem, method: str) -> tuple[dict, object | None]:
-    """Design with ``method`` and certify both loops; failures become rows, not crashes.
+def bench_row(problem, method: str, scheduler: str | None = None
+              ) -> tuple[dict, object | None]:
+    """Design with ``method`` (its sweeps on ``scheduler``) and certify both loops; failures
+    become rows, not crashes.
 
     Returns the row and the design (``None`` if the design failed)."""
     from fsf_opt.optimise.methods import make_design
@@ -47,7 +50,7 @@ def bench_row(problem, method: str) -> tuple[dict, object | None]:
     row: dict = {"problem": problem.name, "method": method}
     t0 = time.perf_counter()
     try:
-        design = make_design(problem, method)
+        design = make_design(problem, method, scheduler=scheduler)
     except FsfError as exc:
         row.update(design_s=time.perf_counter() - t0, note=f"design failed: {exc}")
         return row, None
@@ -117,7 +120,7 @@ def _csv(rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def bench_plot(rows: list[dict], path: Path) -> Path:
+def bench_plot(rows: list[dict]) -> bytes:
     """Bar chart of the excess cost ``J/J_lqr - 1`` per problem and method (log scale).
 
     Full-state LQR is the reference (excess 0) and is not drawn; a design whose
@@ -158,13 +161,16 @@ def bench_plot(rows: list[dict], path: Path) -> Path:
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
-    return write_atomic(path, buf.getvalue())
+    return buf.getvalue()
 
 
-def run_rows(problems: list[str], *, progress: bool = True, out: Path | None = None
-             ) -> list[dict]:
-    """Every (problem, method) row, with a progress bar; with ``out``, also the
-    time-response plot of each problem's certified designs (``responses_PROBLEM.png``)."""
+def run_rows(problems: list[str], *, progress: bool = True, plots: dict | None = None,
+             scheduler: str | None = None) -> list[dict]:
+    """Every (problem, method) row, with a progress bar; with a dict ``plots``, also the
+    time-response plot of each problem's certified designs (``responses_PROBLEM.png``:
+    PNG bytes added to ``plots``)."""
+    import tempfile
+
     from fsf_opt.model.problem import load_problem
 
     loaded = [load_problem(p) for p in problems]
@@ -173,17 +179,19 @@ def run_rows(problems: list[str], *, progress: bool = True, out: Path | None = N
     rows = []
     designs: dict = {}
     for p, m in jobs:
-        row, design = bench_row(p, m)
+        row, design = bench_row(p, m, scheduler)
         rows.append(row)
         if design is not None and row.get("stable"):
             designs.setdefault(p.name, (p, {}))[1][m] = design
         bar.step(f"{p.name} {m}")
-    if out is not None:
+    if plots is not None:
         for name, (p, ds) in designs.items():
-            plot = response_plot(p, ds, out / f"responses_{name.replace(':', '_')}.png")
+            fname = f"responses_{name.replace(':', '_')}.png"
+            with tempfile.TemporaryDirectory() as tmp:  # rendered aside, written with the set
+                plots[fname] = response_plot(p, ds, Path(tmp) / fname).read_bytes()
             for r in rows:
                 if r["problem"] == name:
-                    r["responses_png"] = plot.name
+                    r["responses_png"] = fname
     return rows
 
 
@@ -213,23 +221,31 @@ def response_plot(problem, designs: dict, path: Path) -> Path:
 
 def run_bench(args: argparse.Namespace) -> int:
     """CLI handler for ``fsf-opt bench``."""
-    out = Path(args.out)
+    out = check_output_dir(args.out)
+    check_scheduler(args.scheduler)
     if getattr(args, "scale", False):
         from fsf_opt.commands.scale import run_scale
 
+        if args.scheduler is not None:
+            raise InputError("`--scheduler` does not apply to `bench --scale` (it runs no "
+                             "sweeps)")
+
         return run_scale(args)
+    if args.sizes is not None:
+        raise InputError("`--sizes` applies to `bench --scale` only")
     t0 = time.perf_counter()
+    plots: dict = {}
     rows = run_rows(list(args.problems) or list(DEFAULT_PROBLEMS),
-                    progress=not getattr(args, "quiet", False), out=out)
+                    progress=not getattr(args, "quiet", False), plots=plots,
+                    scheduler=args.scheduler)
     wall = time.perf_counter() - t0
     table = markdown_table(rows)
     names = " ".join(args.problems) or "(default: " + ", ".join(DEFAULT_PROBLEMS) + ")"
     header = (f"# fsf-opt bench\n\nCommand: `fsf-opt bench {' '.join(args.problems)}` "
               f"{'' if args.problems else names}; total wall time {wall:.1f} s.\n\n")
-    write_atomic(out / "bench.md", header + table)
-    write_atomic(out / "bench.csv", _csv(rows))
-    write_json(out / "bench.json", {"rows": rows, "wall_s": wall})
-    bench_plot(rows, out / "bench.png")
+    write_artefacts(out, {"bench.md": header + table, "bench.csv": _csv(rows),
+                          "bench.json": json_bytes({"rows": rows, "wall_s": wall}),
+                          "bench.png": bench_plot(rows), **plots})
     print(table)
     print(f"wrote {out / 'bench.md'}, bench.csv, bench.json, bench.png ({wall:.1f} s)")
     return 0

@@ -6,8 +6,23 @@ import argparse
 import sys
 from pathlib import Path
 
-from fsf_opt.fractional.design import Design
+from fsf_opt._io import check_output_dir
+from fsf_opt.commands._checks import MAX_SAMPLES, check_int, check_scheduler
+from fsf_opt.fractional.design import Design, check_design_fits
 from fsf_opt.model.problem import load_problem
+
+
+def check_certify_options(args: argparse.Namespace) -> None:
+    """Validate the options of ``certify`` before anything is computed."""
+    from fsf_opt.model.perturb import check_percentage
+
+    if args.robust is not None:
+        check_percentage(args.robust)
+    check_int(args.samples, "--samples", 1, MAX_SAMPLES)
+    check_int(args.seed, "--seed", 0)
+    check_scheduler(args.scheduler)
+    if args.out:
+        check_output_dir(args.out)
 
 
 def run_certify(args: argparse.Namespace) -> int:
@@ -15,15 +30,18 @@ def run_certify(args: argparse.Namespace) -> int:
     from verification.design import certify_design
     from verification.report import write_report
 
+    check_certify_options(args)
     path = Path(args.design)
     design = Design.read(path)
     problem = load_problem(args.problem or design.problem)
-    progress = lambda msg: print(f"  {msg}", file=sys.stderr, flush=True)  # noqa: E731
+    check_design_fits(problem, design)
+    design_file = path if path.is_file() else path / "design.json"
+    out = check_output_dir(args.out or design_file.parent)
+    progress = None if args.quiet else (
+        lambda msg: print(f"  {msg}", file=sys.stderr, flush=True))
     cert = certify_design(problem, design, loop=args.loop, robust=args.robust,
                           samples=args.samples, seed=args.seed, scheduler=args.scheduler,
                           progress=progress)
-    design_file = path if path.is_file() else path / "design.json"
-    out = Path(args.out) if args.out else design_file.parent
     paths = write_report(cert, out, design_path=str(design_file))
     head = f"{problem.name} ({design.method}): {cert.verdict.upper()}"
     if cert.robust is not None and cert.verdict == "certified":

@@ -45,11 +45,15 @@ def _cmd_reproduce(args: argparse.Namespace) -> int:
 
 
 def _cmd_figure2(args: argparse.Namespace) -> int:
+    import tempfile
+
+    from fsf_opt._io import check_output_dir, write_artefacts
     from fsf_opt.thesis.figure2 import plot_figure2
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    path = plot_figure2(out / "figure2.png")
+    out = check_output_dir(args.out)
+    with tempfile.TemporaryDirectory() as tmp:  # rendered aside, then moved in atomically
+        png = plot_figure2(Path(tmp) / "figure2.png").read_bytes()
+    path = write_artefacts(out, {"figure2.png": png})["figure2.png"]
     print(f"wrote {path}")
     return 0
 
@@ -80,6 +84,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p.add_argument("--version", action="version", version=f"fsf-opt {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    quiet = argparse.ArgumentParser(add_help=False)
+    quiet.add_argument("--quiet", action="store_true", help="no progress output on stderr")
+    sub = _WithParents(sub, [quiet])
     sp = sub.add_parser("problems", help="list the shipped problems")
     sp.set_defaults(func=_cmd_problems)
     sp = sub.add_parser("reproduce", help="every thesis quantity beside the computed value")
@@ -102,7 +109,6 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scheduler", default=None,
                     help="Dask scheduler for subset sweeps: threads (default), processes, "
                          "serial, or tcp://HOST:PORT")
-    sp.add_argument("--quiet", action="store_true", help="no progress output")
     sp.set_defaults(func=_cmd_design)
     sp = sub.add_parser("certify", help="certify the closed loop of a design.json")
     sp.add_argument("design", help="path to design.json (or its directory)")
@@ -112,7 +118,7 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--out", default=None, help="output directory (default: next to the design)")
     sp.add_argument("--problem", default=None, help="override the problem named in the design")
     sp.add_argument("--samples", type=int, default=200,
-                    help="with --robust: Monte-Carlo samples (default 200)")
+                    help="with --robust: Monte-Carlo samples, 1 to 100000 (default 200)")
     sp.add_argument("--seed", type=int, default=0, help="with --robust: sample seed (default 0)")
     sp.add_argument("--scheduler", default=None,
                     help="Dask scheduler for the samples: threads (default), processes, serial, "
@@ -124,12 +130,23 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--scale", action="store_true",
                     help="time design and certification against model size on the families")
     sp.add_argument("--sizes", default=None,
-                    help="with --scale: comma-separated sizes (default: a built-in ladder)")
+                    help="with --scale: 1 to 50 comma-separated sizes within each family's "
+                         "[family.min, family.max] (default: a built-in ladder)")
     sp.add_argument("--scheduler", default=None,
-                    help="Dask scheduler: threads (default), processes, serial, or an address")
-    sp.add_argument("--quiet", action="store_true", help="no progress bar")
+                    help="Dask scheduler of the nlp subset sweeps: threads (default), "
+                         "processes, serial, or an address tcp://HOST:PORT")
     sp.set_defaults(func=_cmd_bench)
     return p
+
+
+class _WithParents:
+    """``add_subparsers()`` whose every subparser inherits the common options."""
+
+    def __init__(self, sub, parents):
+        self._sub, self._parents = sub, parents
+
+    def add_parser(self, name, **kwargs):
+        return self._sub.add_parser(name, parents=self._parents, **kwargs)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -142,6 +159,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
+    from fsf_opt._interrupt import sigint_handler
+
+    try:
+        with sigint_handler():
+            return _run(args)
+    except KeyboardInterrupt:  # the first SIGINT: stop at once, earlier results untouched
+        print("fsf-opt: interrupted; nothing was written", file=sys.stderr)
+        return 130
+
+
+def _run(args: argparse.Namespace) -> int:
     try:
         from fsf_opt.optimise.selection import blas_threads
 
@@ -156,6 +184,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2 if isinstance(exc, InputError) or not isinstance(exc, RuntimeError) else 1
     except BrokenPipeError:  # output piped into `head`
         return 0
-    except KeyboardInterrupt:  # pragma: no cover
-        print("fsf-opt: interrupted", file=sys.stderr)
-        return 130
+    except OSError as exc:  # a file the checks could not foresee (races, full disk)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"fsf-opt: error: {where}{exc.strerror or exc}", file=sys.stderr)
+        return 2

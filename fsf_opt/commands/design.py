@@ -3,25 +3,45 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 from pathlib import Path
 
+from fsf_opt._io import check_output_dir, json_bytes, write_artefacts
+from fsf_opt.commands._checks import check_float, check_int, check_scheduler
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import Problem, load_problem
 from fsf_opt.optimise.methods import make_design
 
 
+def default_out(problem_name: str, method: str) -> Path:
+    """``out/PROBLEM-METHOD``; a family size ``NAME:N`` becomes ``NAME_N`` (as in bench)."""
+    return Path("out") / f"{problem_name.replace(':', '_')}-{method}"
+
+
+def check_design_options(args: argparse.Namespace) -> None:
+    """Validate the options of ``design`` before anything is computed."""
+    check_int(args.budget, "--budget", 1)
+    check_float(args.min_margin, "--min-margin")
+    check_float(args.min_ideal_margin, "--min-ideal-margin", high=math.pi)
+    check_scheduler(args.scheduler)
+    if args.out:
+        check_output_dir(args.out)
+
+
 def run_design(args: argparse.Namespace) -> int:
     """CLI handler: returns 0 on success (errors propagate as FsfError)."""
+    check_design_options(args)
     problem = load_problem(args.problem)
+    out = Path(args.out) if args.out else check_output_dir(default_out(problem.name,
+                                                                       args.method))
     progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     design = make_design(problem, args.method, budget=args.budget,
                          min_decay=args.min_margin, min_ideal_margin=args.min_ideal_margin,
                          validate=args.validate, scheduler=args.scheduler, progress=progress)
     design = design.with_(info=dict(design.info, verification=verification_summary(problem,
                                                                                    design)))
-    out = Path(args.out) if args.out else Path("out") / f"{problem.name}-{args.method}"
-    path = design.write(out)
+    path = write_artefacts(out, {"design.json": json_bytes(design.to_dict())})["design.json"]
     obj = design.objective
     chans = ", ".join(str(c) for c in design.channels)
     print(f"{problem.name}: method {design.method}, {len(design.channels)} channels ({chans})")

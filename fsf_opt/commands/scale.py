@@ -18,7 +18,8 @@ from pathlib import Path
 import numpy as np
 
 from fsf_opt._errors import FsfError, InputError
-from fsf_opt._io import write_atomic, write_json
+from fsf_opt._io import json_bytes, write_artefacts
+from fsf_opt.commands._checks import parse_sizes
 
 FAMILIES = {"cantilever_beam": (10, 20, 40, 80, 120, 200),
             "pad_chain": (5, 10, 20, 40, 80, 160, 320, 500)}
@@ -73,7 +74,7 @@ def _fit(rows: list[dict], family: str, stage: str) -> float | None:
     return growth_exponent([r["ideal_states"] for r in rs], [r[stage] for r in rs])
 
 
-def _plot(rows: list[dict], path: Path) -> Path:
+def _plot(rows: list[dict]) -> bytes:
     import io
 
     from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -97,7 +98,7 @@ def _plot(rows: list[dict], path: Path) -> Path:
     fig.tight_layout()
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
-    return write_atomic(path, buf.getvalue())
+    return buf.getvalue()
 
 
 def run_scale(args: argparse.Namespace) -> int:
@@ -108,13 +109,9 @@ def run_scale(args: argparse.Namespace) -> int:
     for f in fams:
         if f not in FAMILIES:
             raise InputError(f"--scale takes the families {', '.join(FAMILIES)}; got {f!r}")
-    sizes = None
-    if args.sizes:
-        try:
-            sizes = tuple(int(s) for s in args.sizes.split(","))
-        except ValueError:
-            raise InputError(f"`--sizes` must be comma-separated integers; got "
-                             f"{args.sizes!r}") from None
+    from fsf_opt.model.problem import family_bounds
+
+    sizes = parse_sizes(args.sizes, {f: family_bounds(f) for f in fams})
     jobs = [(f, n) for f in fams for n in (sizes or FAMILIES[f])]
     bar = ProgressBar(len(jobs), "scale", enabled=not getattr(args, "quiet", False))
     rows = []
@@ -137,9 +134,9 @@ def run_scale(args: argparse.Namespace) -> int:
     for f, d in fits.items():
         lines.append(f"- {f}: " + ", ".join(f"{st[:-2]} {_k(k)}" for st, k in d.items()))
     text = "\n".join(lines) + "\n"
-    write_atomic(out / "scale.md", "# fsf-opt scale\n\n" + text)
-    write_json(out / "scale.json", {"rows": rows, "growth_exponents": fits})
-    _plot(rows, out / "scale.png")
+    write_artefacts(out, {"scale.md": "# fsf-opt scale\n\n" + text,
+                          "scale.json": json_bytes({"rows": rows, "growth_exponents": fits}),
+                          "scale.png": _plot(rows)})
     print(text)
     print(f"wrote {out / 'scale.md'}, scale.json, scale.png")
     return 0

@@ -26,6 +26,9 @@ from fsf_opt.model.orders import format_order, parse_order
 from fsf_opt.model.problem import Problem
 
 METHODS = ("lqr", "reduced", "transform", "nlp", "user")
+#: Largest accepted gain entry in a design file: beyond it the closed-loop matrices
+#: overflow in double precision (and no physical actuator follows such a gain).
+MAX_GAIN = 1e12
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -115,6 +118,13 @@ class Design:
                 from None
         if gain.ndim == 1:
             gain = gain.reshape(1, -1)
+        if gain.size and not np.max(np.abs(gain)) <= MAX_GAIN:
+            raise ProblemFileError(f"`gain` entries must be finite with |g| <= {MAX_GAIN:g}; "
+                                   f"got {np.max(np.abs(gain)):g}")
+        base = parse_order(data.get("base_order", "1/2"), name="base_order")
+        if base == 0:
+            raise ProblemFileError("`base_order` must be 1/n with n >= 1; got 0")
+        _check_on_grid(channels_from(data["channels"]), base, "`base_order`")
         return cls(problem=str(data["problem"]), method=str(data["method"]),
                    channels=channels_from(data["channels"]), gain=gain,
                    base_order=data.get("base_order", "1/2"),
@@ -128,16 +138,47 @@ class Design:
         if p.is_dir():
             p = p / "design.json"
         try:
-            data = json.loads(p.read_text())
+            data = json.loads(p.read_text(encoding="utf-8-sig"))
         except FileNotFoundError:
             raise ProblemFileError(f"design file {str(p)!r} does not exist") from None
+        except OSError as exc:
+            raise ProblemFileError(f"cannot read design file {str(p)!r}: "
+                                   f"{exc.strerror or exc}") from None
         except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise ProblemFileError(f"{p.name}: malformed JSON ({exc})") from None
         return cls.from_dict(data)
 
 
+def _check_on_grid(channels, base: Fraction, what: str, tail: str = "") -> None:
+    for i, c in enumerate(channels):
+        if (c.order / base).denominator != 1 or not c.order < 2:
+            b = format_order(base)
+            raise ProblemFileError(f"design `channels[{i}].order` {format_order(c.order)} is "
+                                   f"off the base grid {{0, {b}, ..., 2 - {b}}} of {what} {b}"
+                                   f"{tail}")
+
+
+def check_design_fits(problem: Problem, design: Design) -> None:
+    """The one order rule (README, "Orders"): a design's ``base_order`` is its problem's
+    ``1/n`` (``fractional.n``) and every channel order is a multiple of it.
+
+    Raises
+    ------
+    InputError
+        Naming the design field and the problem's base order.
+    """
+    base = Fraction(1, problem.n)
+    if design.base_order != base:
+        raise InputError(f"design `base_order` {format_order(design.base_order)} is not the "
+                         f"base order 1/{problem.n} of problem {problem.name!r} "
+                         f"(`fractional.n` = {problem.n})")
+    _check_on_grid(design.channels, base, "the base order",
+                   f" of problem {problem.name!r} (`fractional.n` = {problem.n})")
+
+
 def ideal_loop_matrix(problem: Problem, design: Design) -> tuple[np.ndarray, int]:
     """``(A - B G* C_y, m)``: the ideal closed loop on the full model, base order ``1/m``."""
+    check_design_fits(problem, design)
     fs = expand(problem.structure, problem.n, extra_orders=[c.order for c in design.channels])
     for c in design.channels:
         problem.structure.dof_index(c.dof)
