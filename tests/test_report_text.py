@@ -161,7 +161,7 @@ def test_bench_plot_one_colour_per_method_legend_only_for_present(tmp_path,
 
     rows = [_row("two_dof", "lqr", 1.0), _row("two_dof", "transform", 1.0129),
             _row("two_dof", "nlp", 1.0005)]
-    bench_plot(rows, tmp_path / "bench.png")
+    bench_plot(rows)
     ax = captured_figures[-1].axes[0]
     leg = ax.get_legend()
     assert [t.get_text() for t in leg.get_texts()] == ["transform", "nlp"]
@@ -171,7 +171,7 @@ def test_bench_plot_one_colour_per_method_legend_only_for_present(tmp_path,
     assert bars == set(colours)
 
     rows.append(_row("abe_beam", "reduced", float("inf"), stable=False))
-    bench_plot(rows, tmp_path / "bench2.png")
+    bench_plot(rows)
     ax = captured_figures[-1].axes[0]
     leg = ax.get_legend()
     assert [t.get_text() for t in leg.get_texts()] == ["reduced", "transform", "nlp"]

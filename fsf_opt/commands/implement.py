@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -61,9 +62,10 @@ def add_arguments(sub) -> None:
 def run_implement(args: argparse.Namespace) -> int:
     """CLI handler (module docstring)."""
     from fsf_opt._errors import InputError
+    from fsf_opt._io import check_output_dir, write_artefacts
     from fsf_opt.fractional.design import Design
     from fsf_opt.model.problem import load_problem
-    from fsf_opt.realised.controller_export import write_controller
+    from fsf_opt.realised.controller_export import controller_files
     from fsf_opt.realised.discrete import band_warning, check_rate, discretise
     from verification._rates import sampled_part
     from verification.design import _nearest_modes
@@ -73,12 +75,12 @@ def run_implement(args: argparse.Namespace) -> int:
     rate = check_rate(args.rate)
     t0, c0 = time.perf_counter(), time.process_time()
     path = Path(args.design)
+    design_file = path if path.is_file() else path / "design.json"
+    out = check_output_dir(args.out or design_file.parent)
     design = Design.read(path)
     problem = load_problem(args.problem or design.problem)
     ctrl = discretise(problem, design, rate, method=args.discretise, memory=args.memory)
-    design_file = path if path.is_file() else path / "design.json"
-    out = Path(args.out) if args.out else design_file.parent
-    paths = write_controller(ctrl, out, problem=problem, design=design, delay=args.delay)
+    files = controller_files(ctrl, problem=problem, design=design, delay=args.delay)
     cert, _, text, _ = sampled_part(
         problem, design, rate, nearest=_nearest_modes, method=args.discretise,
         memory=args.memory, delay=args.delay, scheduler=args.scheduler,
@@ -89,9 +91,11 @@ def run_implement(args: argparse.Namespace) -> int:
     warn = band_warning(rate, problem.band)
     if warn:
         print(f"fsf-opt: warning: {warn}", file=sys.stderr)
-    written = [paths["json"], paths["header"]]
     if args.plot:
-        written.append(_plot(problem, design, ctrl, args.delay, out / "responses.png"))
+        with tempfile.TemporaryDirectory() as tmp:  # rendered aside, written with the set
+            files["responses.png"] = _plot(problem, design, ctrl, args.delay,
+                                           Path(tmp) / "responses.png").read_bytes()
+    written = write_artefacts(out, files).values()
     print(f"  wrote {', '.join(str(p) for p in written)} "
           f"({time.perf_counter() - t0:.2f} s wall, {time.process_time() - c0:.2f} s CPU)")
     return 0 if cert.certified else 1

@@ -25,11 +25,11 @@ from pathlib import Path
 
 import numpy as np
 
-from fsf_opt._io import write_atomic, write_json
+from fsf_opt._io import json_bytes, write_artefacts
 from fsf_opt.model.orders import format_order
 from fsf_opt.realised.discrete import DiscreteController, band_warning
 
-__all__ = ["controller_dict", "c_header", "write_controller"]
+__all__ = ["c_header", "controller_dict", "controller_files", "write_controller"]
 
 FORMAT = "fsf-opt controller 1"
 
@@ -147,11 +147,18 @@ def c_header(ctrl: DiscreteController, *, title: str = "") -> str:
     return "\n".join(head + body + step)
 
 
-def write_controller(ctrl: DiscreteController, out_dir: str | Path, *, problem, design,
-                     delay: bool = False) -> dict[str, Path]:
-    """Write ``controller.json`` and ``controller.h`` into ``out_dir`` (atomically)."""
-    out = Path(out_dir)
+def controller_files(ctrl: DiscreteController, *, problem, design, delay: bool = False
+                     ) -> dict[str, bytes | str]:
+    """``{"controller.json": ..., "controller.h": ...}``, ready for
+    :func:`fsf_opt._io.write_artefacts`."""
     data = controller_dict(ctrl, problem=problem, design=design, delay=delay)
     title = f"fsf-opt controller: {design.problem} ({design.method})"
-    return {"json": write_json(out / "controller.json", data),
-            "header": write_atomic(out / "controller.h", c_header(ctrl, title=title))}
+    return {"controller.json": json_bytes(data), "controller.h": c_header(ctrl, title=title)}
+
+
+def write_controller(ctrl: DiscreteController, out_dir: str | Path, *, problem, design,
+                     delay: bool = False) -> dict[str, Path]:
+    """Write ``controller.json`` and ``controller.h`` into ``out_dir``, replaced together."""
+    paths = write_artefacts(out_dir, controller_files(ctrl, problem=problem, design=design,
+                                                      delay=delay))
+    return {"json": paths["controller.json"], "header": paths["controller.h"]}
