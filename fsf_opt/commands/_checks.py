@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 
 from fsf_opt._errors import InputError
+from fsf_opt._validate import check_interval
 
 #: Largest ``certify --samples`` (Monte-Carlo samples of the robustness evidence).
 MAX_SAMPLES = 100_000
@@ -29,14 +30,10 @@ def check_int(value: int | None, option: str, low: int, high: int | None = None)
 
 def check_float(value: float | None, option: str, low: float = 0.0, high: float = math.inf,
                 *, low_open: bool = False) -> None:
-    """A finite ``value`` in ``[low, high]`` (``(low, high]`` with ``low_open``)."""
-    if value is None:
-        return
-    ok = math.isfinite(value) and (value > low if low_open else value >= low) and value <= high
-    if not ok:
-        lo = "(" if low_open else "["
-        raise InputError(f"`{option}` must be a finite number in {lo}{low:g}, {high:g}]; "
-                         f"got {value!r}")
+    """A finite ``value`` in ``[low, high]`` (``(low, high]`` with ``low_open``); ``None``
+    passes (:func:`fsf_opt._validate.check_interval`)."""
+    if value is not None:
+        check_interval(value, option, low=low, high=high, low_open=low_open)
 
 
 def check_scheduler(scheduler: str | None, option: str = "--scheduler") -> None:
