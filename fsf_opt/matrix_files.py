@@ -6,24 +6,16 @@ matrix (a list of rows) or a file, given as a path string or as a table::
     M = "frame/M.mtx"                              # path relative to the problem file
     K = {file = "model.mat", variable = "Kg"}      # a variable of a .mat or .npz file
 
-Formats, chosen by the file's extension:
-
-``.mtx``, ``.mm`` (also ``.mtx.gz``, ``.mtx.bz2``)
-    Matrix Market (``scipy.io.mmread``); ``symmetric`` storage is expanded.
-``.rb``, ``.hb``, ``.rua``, ``.rsa``
-    Harwell-Boeing / Rutherford-Boeing, assembled real.  Symmetric storage
-    (type ``RSA``: one triangle) is expanded to the full matrix.
-``.mat``
-    MATLAB up to v7 (``scipy.io.loadmat``); dense or sparse variables.
-``.npz``, ``.npy``
-    NumPy archives (``numpy.load``, no pickles) or ``scipy.sparse.save_npz`` files.
-
+Formats, chosen by the extension: Matrix Market ``.mtx``, ``.mm`` (also ``.gz``,
+``.bz2``; ``symmetric`` storage expanded), Harwell-Boeing ``.rb``, ``.hb``, ``.rua``,
+``.rsa`` (assembled real; ``RSA`` stores one triangle and is expanded), MATLAB
+``.mat`` up to v7, NumPy ``.npz`` (also ``scipy.sparse.save_npz``) and ``.npy``.
 The ``variable`` of a ``.mat`` or ``.npz`` file defaults to the field name
 (``"M"``, ``"K_V"``, ...), or to the only variable the file holds.
 
 ``dof_labels`` and ``actuator_labels`` are a list, a file with one label per line
-(``{file = "labels.txt"}``, or a path string; blank lines and ``#`` comments are
-skipped) or a pattern with a 1-based index ``{i}`` such as ``"node{i}"``.
+(``{file = "labels.txt"}`` or a path string; blank lines and ``#`` comments are
+skipped) or a pattern with the 1-based index ``{i}``, e.g. ``"node{i}"``.
 
 Files are read sparse (CSR) and validated with sparse operations (shapes,
 finite entries, symmetry ``max|A - A^T|``, positive definiteness of ``M`` from a
@@ -318,12 +310,8 @@ def count_nonpositive_eigenvalues(A: Any) -> int:
     if np.array_equal(lu.perm_r, lu.perm_c):
         piv = lu.U.diagonal()
         return int(np.sum(piv <= 1e-13 * max(float(np.max(np.abs(piv))), 1e-300)))
-    eig = np.linalg.eigvalsh(_dense(A))
+    eig = np.linalg.eigvalsh(A.toarray() if sp.issparse(A) else np.asarray(A))
     return int(np.sum(eig <= 1e-12 * max(float(np.max(np.abs(eig))), 1e-300)))
-
-
-def _dense(A: Any) -> np.ndarray:
-    return A.toarray() if sp.issparse(A) else np.asarray(A)
 
 
 def check_model(mats: dict[str, Any], where: dict[str, str]) -> None:

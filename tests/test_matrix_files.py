@@ -294,3 +294,16 @@ def test_frame_files_match_generator():
         assert abs(shipped - model[key]).max() <= 1e-14 * abs(model[key]).max()
     labels = (PROBLEM_DIR / "frame" / "dof_labels.txt").read_text().split()
     assert labels == model["dof_labels"]
+
+
+@pytest.mark.parametrize("A, count", [
+    (M, 0),
+    (M - 0.3 * np.eye(N), 2),
+    (np.array([[0.0, 1.0], [1.0, 0.0]]), 1),                 # zero diagonal: dense fallback
+    (np.array([[1.0, 1.0], [1.0, 1.0]]), 1),                 # singular
+    (sp.csr_array(K), 0),
+])
+def test_inertia_count(A, count):
+    from fsf_opt.matrix_files import count_nonpositive_eigenvalues
+
+    assert count_nonpositive_eigenvalues(A) == count
