@@ -304,6 +304,6 @@ def test_frame_files_match_generator():
     (sp.csr_array(K), 0),
 ])
 def test_inertia_count(A, count):
-    from fsf_opt.matrix_files import count_nonpositive_eigenvalues
+    from fsf_opt.model.matrix_files import count_nonpositive_eigenvalues
 
     assert count_nonpositive_eigenvalues(A) == count
