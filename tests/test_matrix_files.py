@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import gzip
 import importlib.util
-import os
 from pathlib import Path
 
 import numpy as np
@@ -255,15 +254,6 @@ def test_permission_denied(tmp_path, monkeypatch):
 
     monkeypatch.setitem(matrix_files._READERS, "npy", deny)
     with pytest.raises(ProblemFileError, match=r"`structure.M` \(M.npy\): permission denied"):
-        load_problem(str(path))
-
-
-@pytest.mark.skipif(os.name != "posix" or os.geteuid() == 0, reason="root reads any file")
-def test_permission_denied_chmod(tmp_path):
-    np.save(tmp_path / "M.npy", M)
-    (tmp_path / "M.npy").chmod(0)
-    path = _problem(tmp_path, {"M": '"M.npy"', "K": _rows(K), "D": _rows(D)})
-    with pytest.raises(ProblemFileError, match="permission denied"):
         load_problem(str(path))
 
 
