@@ -10,8 +10,9 @@ refuses a result that misses any target by more than ``rtol``.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+import json
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -136,3 +137,30 @@ def calibrate(
                        frequencies=tuple(float(f) for f in achieved),
                        targets=tuple(float(t) for t in tgt), max_rel_error=err,
                        structure=build(params))
+
+
+_CACHE: dict[str, Calibration] = {}
+
+
+def calibrate_cached(spec: Mapping, build: Callable[[dict[str, float]], Structure], *,
+                     names: Sequence[str], targets: Sequence[float],
+                     initial: Sequence[float] | None = None, rtol: float = 1e-8
+                     ) -> Calibration:
+    """:func:`calibrate`, memoised on the content of the structure section ``spec``.
+
+    A problem file is loaded many times in one run (design, certify, bench); its
+    springs depend only on the ``[structure]`` fields, the targets, the starts and
+    ``rtol``, so the key is their canonical JSON (content, not file name or time: an
+    edited file is recalibrated, a copy is not).  The cached parameters are reused and
+    the structure is rebuilt by ``build`` on every call, so no two problems share
+    mutable arrays.
+    """
+    key = json.dumps({"spec": spec, "names": list(names), "targets": list(targets),
+                      "initial": None if initial is None else list(initial),
+                      "rtol": rtol}, sort_keys=True, default=repr)
+    hit = _CACHE.get(key)
+    if hit is None:
+        hit = calibrate(build, names=names, targets=targets, initial=initial, rtol=rtol)
+        _CACHE[key] = hit
+        return hit
+    return replace(hit, structure=build(dict(zip(hit.names, hit.parameters, strict=True))))

@@ -39,7 +39,7 @@ import numpy as np
 
 from fsf_opt._errors import FsfError, InputError, ProblemFileError
 from fsf_opt.model.builders import euler_bernoulli_beam, spring_mass_chain
-from fsf_opt.model.calibration import Calibration, calibrate
+from fsf_opt.model.calibration import Calibration, calibrate_cached
 from fsf_opt.model.orders import parse_order
 from fsf_opt.model.structure import Structure
 
@@ -310,9 +310,10 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
         if "targets" not in csec:
             raise ProblemFileError(f"fields {to_calibrate} say \"calibrate\" but "
                                    "`calibration.targets` is missing")
-        calib = calibrate(lambda p: _build_structure(ssec, p), names=to_calibrate,
-                          targets=csec["targets"], initial=csec.get("initial"),
-                          rtol=float(csec.get("rtol", 1e-9)))
+        calib = calibrate_cached(ssec, lambda p: _build_structure(ssec, p),
+                                 names=to_calibrate, targets=csec["targets"],
+                                 initial=csec.get("initial"),
+                                 rtol=float(csec.get("rtol", 1e-9)))
         structure = calib.structure
     else:
         if csec:

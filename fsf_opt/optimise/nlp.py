@@ -91,7 +91,14 @@ from fsf_opt._errors import InputError, SolverError
 from fsf_opt.optimise._nlp_problem import NlpProblem
 from fsf_opt.optimise._nlp_runner import SUCCESS_STATUSES, IpoptRunner
 from fsf_opt.optimise._nlp_start import closed_loop_alpha, initial_gain
-from fsf_opt.realised.performance import STABILITY_RTOL, _evaluate, _gain, lqr_cost, validate_plant
+from fsf_opt.realised.performance import (
+    STABILITY_RTOL,
+    LqrCost,
+    _evaluate,
+    _gain,
+    lqr_cost,
+    validate_plant,
+)
 
 __all__ = ["SUCCESS_STATUSES", "OutputFeedbackResult", "design_output_feedback"]
 
@@ -178,7 +185,7 @@ def design_output_feedback(
     progress: Callable[[int, float], None] | None = None, raise_on_failure: bool = True,
     stability_rtol: float = STABILITY_RTOL, max_homotopy_steps: int = 40,
     penalty: Callable[[np.ndarray], tuple[float, np.ndarray]] | None = None,
-    constraint: object | None = None,
+    constraint: object | None = None, lqr: LqrCost | None = None,
 ) -> OutputFeedbackResult:
     """Minimise ``J(F) = trace(P X0)`` over stabilising ``F`` (``u = -F y``, ``y = C x``).
 
@@ -227,6 +234,11 @@ def design_output_feedback(
         Inequality constraints ``g(F) >= constraint.lower`` of the main solve:
         attributes ``size``, ``lower`` (and optionally ``tol``, default 1e-6),
         called as ``constraint(F) -> (g, dg/dF)`` (module docstring, "Hooks").
+    lqr : LqrCost, optional
+        The full-state LQR solution of this very ``(A, B, Q, R, X0)``
+        (:func:`fsf_opt.realised.performance.lqr_cost`), when the caller has it: the
+        CARE is then not solved again (for a realised loop see
+        :func:`fsf_opt.realised.evaluate.loop_lqr`).  Only its shapes are checked.
 
     Returns
     -------
@@ -251,7 +263,10 @@ def design_output_feedback(
     ipopt_opts = _ipopt_options(solver_options)
     F0_arr = None if F0 is None else _check_start(F0, mask_arr)
 
-    lqr = lqr_cost(A, B, Q, R, X0, stability_rtol=stability_rtol)
+    if lqr is None:
+        lqr = lqr_cost(A, B, Q, R, X0, stability_rtol=stability_rtol)
+    else:
+        _check_lqr(lqr, A.shape[0], m)
     if not lqr.J > 0:
         raise InputError(f"the LQR bound is J_lqr = {lqr.J:.3e}: `Q` or `X0` is zero, so "
                          "there is nothing to optimise")
@@ -330,6 +345,13 @@ def _ipopt_options(solver_options: Mapping[str, object] | None) -> dict:
             raise InputError(f"`solver_options` must be a mapping; got {solver_options!r}")
         opts.update({str(k).removeprefix("ipopt."): v for k, v in solver_options.items()})
     return opts
+
+
+def _check_lqr(lqr: object, n: int, m: int) -> None:
+    S, K = getattr(lqr, "S", None), getattr(lqr, "K", None)
+    if np.shape(S) != (n, n) or np.shape(K) != (m, n) or not np.isfinite(getattr(lqr, "J", 0)):
+        raise InputError(f"`lqr` must be an LqrCost of this plant (S {(n, n)}, K {(m, n)}); "
+                         f"got S {np.shape(S)}, K {np.shape(K)}")
 
 
 def _check_start(F0: object, mask: np.ndarray) -> np.ndarray:

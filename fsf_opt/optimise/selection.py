@@ -97,16 +97,19 @@ class BalancedLoop:
     R: np.ndarray
     X0: np.ndarray
     mask: np.ndarray = field(repr=False)
+    lqr: object = field(default=None, repr=False)
+    """LQR solution of the loop (from the problem's, :func:`fsf_opt.realised.evaluate.loop_lqr`)."""
 
     def kwargs(self) -> dict:
         """Arguments of :func:`fsf_opt.optimise.nlp.design_output_feedback`."""
-        return {"Q": self.Q, "R": self.R, "X0": self.X0, "mask": self.mask}
+        return {"Q": self.Q, "R": self.R, "X0": self.X0, "mask": self.mask, "lqr": self.lqr}
 
 
 def balanced_loop(problem, channels: Sequence[Channel]) -> BalancedLoop:
     """:func:`fsf_opt.realised.evaluate.realised_loop`, balanced, with the mask of usable
-    actuators (a column of ``B`` that is identically zero gets a zero gain row)."""
-    from fsf_opt.realised.evaluate import realised_loop
+    actuators (a column of ``B`` that is identically zero gets a zero gain row), and the
+    loop's LQR solution from the problem's cached one (no CARE per loop)."""
+    from fsf_opt.realised.evaluate import loop_lqr, lqr_plant, realised_loop
 
     loop = realised_loop(problem, tuple(channels))
     _, (sc, _) = sla.matrix_balance(loop.A, permute=False, separate=True)
@@ -117,8 +120,9 @@ def balanced_loop(problem, channels: Sequence[Channel]) -> BalancedLoop:
     X0 = loop.X0 / sc[:, None] / sc[None, :]
     used = np.any(loop.B != 0, axis=0)
     mask = np.repeat(used[:, None], len(channels), axis=1)
+    lqr = loop_lqr(lqr_plant(problem), A.shape[0], sc)
     return BalancedLoop(channels=tuple(channels), A=A, B=B, C=C, Q=Q, R=np.array(loop.R),
-                        X0=X0, mask=mask)
+                        X0=X0, mask=mask, lqr=lqr)
 
 
 def group_channels(dofs: Sequence[str], orders: Sequence) -> tuple[Channel, ...]:

@@ -48,13 +48,16 @@ def realised_loop(problem: Problem, channels) -> RealisedLoop:
                         Q=aug.embed(Q, "Q"), X0=aug.embed(X0, "X0"), R=problem.R, plant=plant)
 
 
-_LQR_CACHE: dict[int, tuple[Problem, float]] = {}
+_LQR_CACHE: dict[int, tuple[Problem, object]] = {}
+#: Problems whose LQR solution is kept (``S`` is dense, ``n x n``).
+_LQR_CACHE_SIZE = 8
 
 
-def lqr_bound(problem: Problem) -> float:
-    """``J_lqr = trace(S X0)`` of full-state LQR on the realised plant.
+def lqr_plant(problem: Problem):
+    """Full-state LQR (:class:`~fsf_opt.realised.performance.LqrCost`) of the realised plant.
 
-    Cached per problem object (the CARE is not solved twice for one problem).
+    Cached per problem object: the CARE is solved once per problem, and every NLP on
+    a realised loop of that problem reuses it (:func:`loop_lqr`).
     """
     hit = _LQR_CACHE.get(id(problem))
     if hit is not None and hit[0] is problem:
@@ -63,13 +66,47 @@ def lqr_bound(problem: Problem) -> float:
     from fsf_opt.thesis.lqr import newton_start
 
     plant = realised_plant(problem)
-    J = float(lqr_cost(plant.A, plant.B, plant.weight(problem.Q), problem.R,
-                       plant.covariance(initial_covariance(problem)),
-                       G0=newton_start(plant.A, plant.B, plant.N)).J)
-    if len(_LQR_CACHE) > 64:
+    cost = lqr_cost(plant.A, plant.B, plant.weight(problem.Q), problem.R,
+                    plant.covariance(initial_covariance(problem)),
+                    G0=newton_start(plant.A, plant.B, plant.N))
+    if len(_LQR_CACHE) >= _LQR_CACHE_SIZE:
         _LQR_CACHE.clear()
-    _LQR_CACHE[id(problem)] = (problem, J)
-    return J
+    _LQR_CACHE[id(problem)] = (problem, cost)
+    return cost
+
+
+def lqr_bound(problem: Problem) -> float:
+    """``J_lqr = trace(S X0)`` of full-state LQR on the realised plant (cached per problem
+    object, :func:`lqr_plant`)."""
+    return float(lqr_plant(problem).J)
+
+
+def loop_lqr(plant_lqr, n: int, scale: np.ndarray | None = None):
+    """The LQR solution of a realised loop ``[x; xf]`` from that of its plant.
+
+    The filter states are driven by the plant, carry no weight and start at rest, so
+    the stabilising CARE solution of the loop is ``blkdiag(S, 0)`` and its gain
+    ``[K, 0]`` (the residual is ``blkdiag(CARE(S), 0)`` and ``A - B K`` is block
+    triangular with the stable filters on the diagonal).  ``scale`` is the diagonal
+    similarity ``x = diag(scale) x_bal`` of a balanced loop.
+
+    Returns
+    -------
+    LqrCost
+        In the coordinates of the (balanced) loop; same ``J``.
+    """
+    from fsf_opt.realised.performance import LqrCost
+
+    n_p = plant_lqr.S.shape[0]
+    S = np.zeros((n, n))
+    S[:n_p, :n_p] = plant_lqr.S
+    K = np.zeros((plant_lqr.K.shape[0], n))
+    K[:, :n_p] = plant_lqr.K
+    if scale is not None:
+        S = S * scale[:, None] * scale[None, :]
+        K = K * scale[None, :]
+    return LqrCost(J=plant_lqr.J, S=S, K=K, max_real_eig=plant_lqr.max_real_eig,
+                   residual=plant_lqr.residual)
 
 
 def objective(problem: Problem, design: Design) -> dict:

@@ -136,11 +136,13 @@ def _schur(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def _lyap(T: np.ndarray, U: np.ndarray, W: np.ndarray, *, adjoint: bool) -> np.ndarray:
     """Solve ``A' X + X A + W = 0`` (``adjoint``) or ``A X + X A' + W = 0`` from the
     Schur form of ``A``; returns the symmetrised solution."""
+    from fsf_opt.realised._trsyl import trsyl  # drop-in for dtrsyl, blocked (level-3 BLAS)
+
     Wt = U.T @ W @ U
     if adjoint:
-        Xt, scale, info = sla.lapack.dtrsyl(T, T, -Wt, trana="T", tranb="N")
+        Xt, scale, info = trsyl(T, T, -Wt, trana="T", tranb="N")
     else:
-        Xt, scale, info = sla.lapack.dtrsyl(T, T, -Wt, trana="N", tranb="T")
+        Xt, scale, info = trsyl(T, T, -Wt, trana="N", tranb="T")
     if info < 0:  # pragma: no cover - argument error inside LAPACK
         raise SolverError(f"dtrsyl failed with info = {info}")
     X = U @ (Xt / scale) @ U.T
