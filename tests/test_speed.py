@@ -91,3 +91,21 @@ def test_cached_calibration_returns_identical_problems():
         x, y = getattr(a.structure, attr), getattr(b.structure, attr)
         assert x is not y and np.array_equal(x, y)
     assert a.calibration.max_rel_error <= 1e-9
+
+
+@pytest.mark.parametrize("name", ["pad_chain:6", "cantilever_beam:6"])
+def test_large_model_care_agrees_with_scipy(name, monkeypatch):
+    from fsf_opt.model.problem import initial_covariance
+    from fsf_opt.realised.plant import realised_plant
+    from fsf_opt.thesis import lqr as lqr_mod
+
+    p = load_problem(name)
+    pl = realised_plant(p)
+    Q, R = pl.weight(p.Q), np.atleast_2d(p.R)
+    ref = sla.solve_continuous_are(pl.A, pl.B, Q, R)
+    monkeypatch.setattr(lqr_mod, "LARGE_CARE", 2)  # the Newton-Kleinman branch
+    S = lqr_mod.solve_care(pl.A, pl.B, Q, R, lqr_mod.newton_start(pl.A, pl.B, pl.N))
+    assert np.linalg.norm(S - ref) <= 1e-10 * np.linalg.norm(ref)
+    X0 = pl.covariance(initial_covariance(p))
+    assert abs(np.sum(S * X0) - np.sum(ref * X0)) <= 1e-10 * np.sum(ref * X0)
+    assert lqr_mod.care_residual(pl.A, pl.B, Q, R, S) <= 1e-12

@@ -52,25 +52,27 @@ def care_newton(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, G0: 
 
     ``(A - B G_k)' S_k + S_k (A - B G_k) + Q + G_k' R G_k = 0``,
     ``G_{k+1} = R^-1 B' S_k`` (Kleinman 1968): monotone, quadratically convergent,
-    one Lyapunov solve per step.  Used when the Schur-method CARE solver cannot
-    reorder the Hamiltonian pencil, as for FE models whose frequencies span five
-    decades (a 50-element beam: 12 to 1.8e6 rad/s).
+    one Lyapunov solve per step (a real Schur form and the blocked Bartels-Stewart
+    solver of :mod:`fsf_opt.realised.performance`, ``O(n^3)`` with level-3 BLAS).
+    Used when the Schur-method CARE solver cannot reorder the Hamiltonian pencil, as
+    for FE models whose frequencies span five decades (a 50-element beam: 12 to 1.8e6
+    rad/s), and first for large plants (:data:`LARGE_CARE`), where the ``2n x 2n``
+    QZ of the Schur method costs some 30 Lyapunov solves (700 states: 22 s).
 
     Raises
     ------
     NotStabilisableError
         If ``A - B G0`` is not Hurwitz or the iteration does not converge.
     """
-    from scipy.linalg import solve_continuous_lyapunov
+    from fsf_opt.realised.performance import _lyap, _schur
 
     G = np.asarray(G0, dtype=float)
-    if np.max(np.linalg.eigvals(A - B @ G).real) >= 0:
-        raise NotStabilisableError("Newton-Kleinman CARE needs a stabilising initial gain")
     S_old = None
-    for _ in range(max_iter):
-        Acl = A - B @ G
-        S = solve_continuous_lyapunov(Acl.T, -(Q + G.T @ R @ G))
-        S = 0.5 * (S + S.T)
+    for k in range(max_iter):
+        T, U = _schur(A - B @ G)
+        if k == 0 and np.max(np.diag(T)) >= 0:
+            raise NotStabilisableError("Newton-Kleinman CARE needs a stabilising initial gain")
+        S = _lyap(T, U, Q + G.T @ R @ G, adjoint=True)
         G = np.linalg.solve(R, B.T @ S)
         if S_old is not None and np.linalg.norm(S - S_old) <= tol * np.linalg.norm(S):
             return S
@@ -79,10 +81,27 @@ def care_newton(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, G0: 
                                f"{max_iter} steps")
 
 
+#: From this many states on, :func:`solve_care` tries Newton-Kleinman before the Schur
+#: method (when a stabilising start is given).
+LARGE_CARE = 200
+
+
+def care_residual(A, B, Q, R, S) -> float:
+    """Relative CARE residual ``||A'S + SA - SBR^-1B'S + Q|| / (2||A|| ||S|| + ||Q|| +
+    ||SBR^-1B'S||)`` (Frobenius norms)."""
+    SB = S @ B
+    quad = SB @ np.linalg.solve(R, SB.T)
+    res = A.T @ S + S @ A - quad + Q
+    den = 2 * np.linalg.norm(A) * np.linalg.norm(S) + np.linalg.norm(Q) + np.linalg.norm(quad)
+    return float(np.linalg.norm(res) / den) if den > 0 else 0.0
+
+
 def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
                G0: np.ndarray | None = None) -> np.ndarray:
     """Stabilising CARE solution (symmetrised): Schur method, then Newton-Kleinman from
-    ``G0`` if the Schur method fails and ``G0`` is given (:func:`care_newton`).
+    ``G0`` if the Schur method fails and ``G0`` is given (:func:`care_newton`).  From
+    :data:`LARGE_CARE` states on, with ``G0``, Newton-Kleinman is tried first and kept
+    if its relative residual (:func:`care_residual`) is at most ``1e-12``.
 
     Raises
     ------
@@ -91,6 +110,15 @@ def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     """
     from scipy.linalg import solve_continuous_are
 
+    if G0 is not None and A.shape[0] >= LARGE_CARE:
+        try:
+            S = care_newton(A, B, Q, R, G0)
+        except NotStabilisableError:
+            pass
+        else:
+            S = 0.5 * (S + S.T)
+            if care_residual(A, B, Q, R, S) <= 1e-12:
+                return S
     try:
         S = solve_continuous_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
