@@ -143,7 +143,8 @@ def pole_map(cert: DesignCertificate, path: str | Path) -> Path:
     ax2.set_ylabel("Im s (rad/s)")
     ax2.legend(fontsize=7, loc="lower left")
     fig.suptitle(f"{cert.problem} ({cert.method}): {cert.verdict}")
-    fig.tight_layout()
+    # fixed margins: tight_layout would render the figure once more just to measure it
+    fig.subplots_adjust(left=0.07, right=0.985, bottom=0.11, top=0.88, wspace=0.25)
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     return write_atomic(path, buf.getvalue())
