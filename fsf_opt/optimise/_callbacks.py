@@ -66,7 +66,7 @@ def objective_callback(problem):
             g = np.full(nv, np.nan)
         return g.reshape(1, nv)
 
-    return dense_callback("fsf_J", [(nv, 1)], (1, 1), lambda z: problem.evaluate(z)[0],
+    return dense_callback("fsf_J", [(nv, 1)], (1, 1), lambda z: problem.value(z)[0],
                           jacobian=gradient)
 
 

@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from fsf_opt._errors import SolverError
-from fsf_opt.realised.performance import _evaluate
+from fsf_opt.realised.performance import _evaluate, _lyap
 
 
 class NlpProblem:
@@ -41,10 +41,19 @@ class NlpProblem:
         self.scale = s
         self._cache: dict[bytes, tuple[float, np.ndarray | None, float]] = {}
         self._con_cache: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+        self._pending: dict = {}  # evaluations awaiting their gradient
 
-    def _eval(self, F, *, barrier):
-        return _evaluate(self.A, self.B, self.C, F, self.Q, self.R, self.X0, gradient=True,
+    def _eval(self, F, *, barrier, gradient=True):
+        return _evaluate(self.A, self.B, self.C, F, self.Q, self.R, self.X0, gradient=gradient,
                          rtol=self.rtol, decay=self.decay, barrier=barrier)
+
+    def _gradient(self, ev, F) -> np.ndarray:
+        """``dJ/dF`` from an evaluation without gradient: the adjoint Lyapunov solve on its
+        Schur form (the formula of :func:`fsf_opt.realised.performance._evaluate`)."""
+        L = _lyap(ev.T, ev.U, self.X0, adjoint=False)
+        FC = F @ self.C
+        LCt = L @ self.C.T
+        return 2.0 * (self.R @ FC @ LCt - self.B.T @ (ev.P @ LCt))
 
     def gain(self, z) -> np.ndarray:
         F = np.zeros(self.shape)
@@ -54,29 +63,65 @@ class NlpProblem:
     def z_of(self, F) -> np.ndarray:
         return F[self.rows, self.cols] / self.scale
 
+    def value(self, z) -> tuple[float, float]:
+        """``(f, J)`` at ``z`` (``inf`` outside the domain), without the gradient.
+
+        IPOPT's line search evaluates ``f`` at several trial points per iteration and the
+        gradient only at the accepted one, so the adjoint Lyapunov solve is deferred to
+        :meth:`evaluate` (on the Schur form kept from here: identical numbers).
+        """
+        key = self._key(z)
+        hit = self._cache.get(key)
+        if hit is None:
+            hit = self._compute(np.asarray(z, dtype=np.float64).ravel(), key,
+                                gradient=self.mu > 0)
+        return hit[0], hit[2]
+
     def evaluate(self, z) -> tuple[float, np.ndarray | None, float]:
         """``(f, df/dz, J)``; ``f = J = inf`` and no gradient outside the domain."""
         z = np.asarray(z, dtype=np.float64).ravel()
-        key = z.tobytes() + np.float64(self.mu).tobytes()
+        key = self._key(z)
         hit = self._cache.get(key)
-        if hit is not None:
+        if hit is not None and (hit[1] is not None or not np.isfinite(hit[0])):
             return hit
-        ev = self._eval(self.gain(z), barrier=self.mu > 0)
+        pending = self._pending.pop(key, None)
+        if hit is None or pending is None:
+            return self._compute(z, key, gradient=True)
+        F = self.gain(z)
+        g = self._gradient(pending, F) / self.J0
+        if self.penalty is not None:
+            g = g + np.asarray(self.penalty(F)[1]) / self.J0
+        out = (hit[0], g[self.rows, self.cols] * self.scale, hit[2])
+        self._cache[key] = out
+        return out
+
+    def _key(self, z) -> bytes:
+        return np.asarray(z, dtype=np.float64).ravel().tobytes() + np.float64(self.mu).tobytes()
+
+    def _compute(self, z, key, *, gradient):
+        F = self.gain(z)
+        ev = self._eval(F, barrier=self.mu > 0, gradient=gradient)
         if not ev.stable or not np.isfinite(ev.J) or (self.mu > 0 and not ev.barrier > 0):
             out = (np.inf, None, np.inf)
         else:
             f = ev.J / self.J0
-            g = ev.gradient / self.J0
+            g = None if ev.gradient is None else ev.gradient / self.J0
             if self.mu > 0:
                 f += self.mu * np.log(ev.barrier / self.b0)
                 g = g + self.mu * ev.barrier_gradient / ev.barrier
             if self.penalty is not None:
-                pv, pg = self.penalty(self.gain(z))
+                pv, pg = self.penalty(F)
                 f += float(pv) / self.J0
-                g = g + np.asarray(pg) / self.J0
-            out = (float(f), g[self.rows, self.cols] * self.scale, ev.J)
+                if g is not None:
+                    g = g + np.asarray(pg) / self.J0
+            out = (float(f), None if g is None else g[self.rows, self.cols] * self.scale, ev.J)
+            if g is None:  # keep the Schur form for the gradient (a few points only)
+                if len(self._pending) >= 4:
+                    self._pending.pop(next(iter(self._pending)))
+                self._pending[key] = ev
         if len(self._cache) > 64:
             self._cache.clear()
+            self._pending.clear()
         self._cache[key] = out
         return out
 

@@ -37,7 +37,7 @@ class IpoptRunner:
 
         def on_iteration(x):
             self._calls += 1
-            f, _, J = problem.evaluate(x)
+            f, J = problem.value(x)
             if np.isfinite(f) and (best["f"] is None or f <= best["f"]) and problem.feasible(x):
                 best["z"], best["f"] = x.copy(), f
             if self.progress is not None and np.isfinite(J):
@@ -52,7 +52,7 @@ class IpoptRunner:
             "lbg": np.asarray(problem.constraint.lower, dtype=np.float64), "ubg": np.inf}
         for mu in mus:
             problem.mu = mu
-            best["z"], best["f"] = z, problem.evaluate(z)[0]
+            best["z"], best["f"] = z, problem.value(z)[0]
             if not problem.feasible(z):
                 best["f"] = np.inf
             opts = dict(base)
@@ -66,7 +66,7 @@ class IpoptRunner:
                 status = str(stats.get("return_status", "Unknown"))
                 self.iterations += int(stats.get("iter_count", 0))
                 z_end = np.asarray(sol["x"]).ravel()
-                f_end = problem.evaluate(z_end)[0]
+                f_end = problem.value(z_end)[0]
                 better = np.isfinite(f_end) and f_end <= best["f"] and problem.feasible(z_end)
                 z = z_end if better or best["f"] == np.inf else best["z"]
                 if status in SUCCESS_STATUSES or status not in _RESTARTABLE:
