@@ -49,7 +49,7 @@ import numpy as np
 
 from fsf_opt._errors import FsfError, InputError, ProblemFileError
 from fsf_opt.model import problem_sections as ps
-from fsf_opt.model.calibration import Calibration, calibrate
+from fsf_opt.model.calibration import Calibration, calibrate_cached
 from fsf_opt.model.matrix_files import resolve_structure_files
 from fsf_opt.model.problem_sections import CALIBRATE, with_modal_damping
 from fsf_opt.model.structure import Structure
@@ -304,9 +304,9 @@ def _structure(data: dict, base_dir: Path) -> tuple[Structure, Calibration | Non
                                "`calibration.targets` is missing")
     # every other field is checked (and named) before the solver runs
     ps.build_structure(ssec, dict.fromkeys(to_calibrate, 1.0))
-    calib = calibrate(lambda p: ps.build_structure(ssec, p), names=to_calibrate,
-                      targets=csec["targets"], initial=csec.get("initial"),
-                      rtol=float(csec.get("rtol", 1e-9)))
+    calib = calibrate_cached(ssec, lambda p: ps.build_structure(ssec, p), names=to_calibrate,
+                             targets=csec["targets"], initial=csec.get("initial"),
+                             rtol=float(csec.get("rtol", 1e-9)))
     return calib.structure, calib
 
 

@@ -10,12 +10,12 @@ from __future__ import annotations
 import numpy as np
 
 from fsf_opt._errors import SolverError
+from fsf_opt._linalg import lyap_from_schur as _lyap
+from fsf_opt._linalg import real_schur as _schur
 from fsf_opt.optimise._nlp_problem import NlpProblem
 from fsf_opt.realised.lqr_cost import lqr_cost
 from fsf_opt.realised.performance import (
     _evaluate,
-    _lyap,
-    _schur,
     spectral_radius_from_schur,
 )
 

@@ -47,6 +47,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from fsf_opt._errors import SolverError
+from fsf_opt._linalg import trsyl
 
 __all__ = [
     "SchurFactor",
@@ -127,7 +128,7 @@ def solve(fac: SchurFactor, W: np.ndarray, *, adjoint: bool, shift: float = 0.0)
     U = fac.U
     Wt = U.T @ W @ U
     trana, tranb = ("T", "N") if adjoint else ("N", "T")
-    Xt, scale, info = sla.lapack.dtrsyl(T, T, -Wt, trana=trana, tranb=tranb)
+    Xt, scale, info = trsyl(T, T, -Wt, trana=trana, tranb=tranb)  # blocked dtrsyl
     if info < 0:  # pragma: no cover - argument error inside LAPACK
         raise SolverError(f"dtrsyl failed with info = {info}")
     X = U @ (Xt / scale) @ U.T

@@ -59,9 +59,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import scipy.linalg as sla
 
 from fsf_opt._errors import InputError, SolverError
+from fsf_opt._linalg import real_schur as _schur
 from fsf_opt._validate import (
     as_matrix,
     check_positive_definite,
@@ -150,27 +150,6 @@ def _gain(F: object, m: int, p: int, name: str = "F") -> np.ndarray:
 
 
 # --------------------------------------------------------------------------- kernels
-def _schur(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Real Schur form ``A = U T U'`` (standardised: the eigenvalues' real parts are
-    exactly ``diag(T)``, LAPACK dgees)."""
-    T, U = sla.schur(A, output="real")
-    return T, U
-
-
-def _lyap(T: np.ndarray, U: np.ndarray, W: np.ndarray, *, adjoint: bool) -> np.ndarray:
-    """Solve ``A' X + X A + W = 0`` (``adjoint``) or ``A X + X A' + W = 0`` from the
-    Schur form of ``A``; returns the symmetrised solution."""
-    Wt = U.T @ W @ U
-    if adjoint:
-        Xt, scale, info = sla.lapack.dtrsyl(T, T, -Wt, trana="T", tranb="N")
-    else:
-        Xt, scale, info = sla.lapack.dtrsyl(T, T, -Wt, trana="N", tranb="T")
-    if info < 0:  # pragma: no cover - argument error inside LAPACK
-        raise SolverError(f"dtrsyl failed with info = {info}")
-    X = U @ (Xt / scale) @ U.T
-    return 0.5 * (X + X.T)
-
-
 def spectral_radius_from_schur(T: np.ndarray) -> float:
     """``max |eig|`` read off a real Schur form (a 2x2 block holds a complex pair with
     ``|lambda|^2 = det(block)``): the scale of the stability margin.
@@ -278,10 +257,7 @@ def _evaluate(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, Q: np.
         Pb, Yb, J, J_error = index.P, index.Y, index.J, index.error
     else:
         J, J_error = float(np.sum(Pb * X0b)), np.nan
-    G = None
-    if gradient:
-        YCt = Yb @ Cb.T
-        G = 2.0 * (R @ FC @ YCt - Bb.T @ (Pb @ YCt))
+    G = _gradient(R, FC, Pb, Yb, Bb, Cb) if gradient else None
     b = Gb = None
     if barrier:
         b, Gb = _barrier(fac, Bb, Cb, decay, gradient)
@@ -290,6 +266,24 @@ def _evaluate(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, Q: np.
     return _Evaluation(J=J, alpha=alpha, stable=True, gradient=G, P=P, L=L, barrier=b,
                        barrier_gradient=Gb, A_cl=Acl, T=fac.T, U=fac.U, margin=margin,
                        J_error=J_error, index=index, factor=fac)
+
+
+def _gradient(R, FC, Pb, Yb, Bb, Cb) -> np.ndarray:
+    """``dJ/dF = 2 (R F C Y C' - B' P Y C')`` from the balanced ``P`` and dual ``Y``
+    (``F`` is the same in every state coordinate)."""
+    YCt = Yb @ Cb.T
+    return 2.0 * (R @ FC @ YCt - Bb.T @ (Pb @ YCt))
+
+
+def deferred_gradient(ev: _Evaluation, B: np.ndarray, C: np.ndarray, F: np.ndarray,
+                      R: np.ndarray, X0: np.ndarray) -> np.ndarray:
+    """``dJ/dF`` of an evaluation made with ``gradient=False``: the dual Lyapunov solve on
+    its kept Schur form (IPOPT asks for the gradient at one of several trial points)."""
+    fac = ev.factor
+    Bb, Cb = B / fac.d[:, None], C * fac.d[None, :]
+    Pb = fac.to_balanced(ev.P, weight=True)
+    Yb = solve(fac, fac.to_balanced(X0, weight=False), adjoint=False)
+    return _gradient(R, F @ Cb, Pb, Yb, Bb, Cb)
 
 
 # --------------------------------------------------------------------------- results
