@@ -51,7 +51,10 @@ def test_abe_lqr_ideal_loop_is_certified_quickly(abe):
     from fsf_opt.thesis.baseline import lqr_baseline
 
     cert = certify_design(abe, lqr_baseline(abe).design, loop="ideal")
-    assert cert.verdict == "certified" and cert.wall_s < 10
+    assert cert.loops["ideal"].verdict == "certified" and cert.wall_s < 10
+    # issue 9: the undamped thesis model leaves FE modes above the band at zeta ~ 1e-5,
+    # below the default floor 1e-4, so the design-level verdict is marginal
+    assert cert.verdict == "marginal" and cert.damping["loops"]["ideal"]["marginal"]
     assert cert.loops["ideal"].method.startswith("modal")
 
 

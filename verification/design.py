@@ -45,6 +45,8 @@ class DesignCertificate:
     findings: tuple[str, ...] = ()
     wall_s: float = 0.0
     meta: dict = field(default_factory=dict)
+    damping: dict | None = None  # verification._damping.damping_report (issue 9)
+    robust_box: dict | None = None  # verification._robust_cert.robust_certificate
 
     @property
     def stable(self) -> bool:
@@ -64,7 +66,10 @@ class DesignCertificate:
     def verdict(self) -> str:
         if not self.stable:
             return "unstable"
-        return "certified" if self.certified else "inconclusive"
+        if not self.certified:
+            return "inconclusive"
+        below = any(r["marginal"] for r in (self.damping or {}).get("loops", {}).values())
+        return "marginal" if below else "certified"
 
     def to_dict(self) -> dict:
         """``certificate.json`` (docs/conventions.md keys at the top level)."""
@@ -86,6 +91,8 @@ class DesignCertificate:
                 "loops": {name: _loop_dict(c) for name, c in self.loops.items()},
                 "robust": None if self.robust is None else _loop_dict(self.robust),
                 "montecarlo": self.montecarlo,
+                "damping": self.damping,
+                "robust_box": self.robust_box,
                 "wall_s": self.wall_s,
                 **self.meta,
             }
@@ -136,6 +143,8 @@ def certify_design(
     solver_options: dict | None = None,
     progress=None,
     sampled: dict | None = None,
+    min_damping: float | None = None,
+    robust_cpu: float = 60.0,
 ) -> DesignCertificate:
     """Certify the loops of ``design`` on ``problem`` (see module docstring).
 
@@ -147,7 +156,14 @@ def certify_design(
     sampled
         With ``loop="sampled"``: ``{"rate": Hz, "method", "memory", "delay"}``.
     robust
-        Percentage ``p`` of the parameter polytope (``None``: nominal only).
+        Percentage ``p`` of the parameter polytope (``None``: nominal only), or
+        ``"problem"``: the problem's ``[uncertainty]`` box.  Either way a proof over the
+        box is attempted (:mod:`verification._robust_cert`, within ``robust_cpu`` CPU s
+        per loop); with a percentage the vertex certificate is added.
+    min_damping
+        The required damping ratio (default ``[uncertainty] min_damping``, else
+        :data:`verification._damping.DEFAULT_MIN_DAMPING`); a stable loop below it is
+        **marginal**.
     samples, seed, scheduler
         Monte-Carlo samples inside the polytope for the eigen evidence, run on Dask
         (:func:`verification.montecarlo.monte_carlo_robustness`).
@@ -217,8 +233,16 @@ def certify_design(
         findings.append(text)
         meta["loop"] = "sampled"
     findings += _spillover_findings(design, unstable)
+    from ._damping import damping_report, marginal_text
+
+    floor = _floor(problem, min_damping)
+    damping = damping_report(problem, design, loops, floor, m)
+    findings += marginal_text(damping)
+    box = _robust_box_part(problem, design, robust, loop, floor, robust_cpu, samples, seed, say)
+    if box is not None:
+        findings += box[1]
     rob = mc = None
-    if robust is not None:
+    if robust is not None and robust != "problem":
         from fsf_opt.model.perturb import polytope_vertices, scaled_problem
 
         from .montecarlo import monte_carlo_robustness
@@ -255,7 +279,46 @@ def certify_design(
         findings=tuple(findings),
         wall_s=time.perf_counter() - t0,
         meta={"channels": [c.to_dict() for c in design.channels], **meta},
+        damping=damping,
+        robust_box=None if box is None else box[0],
     )
+
+
+def _floor(problem: Problem, min_damping: float | None) -> float:
+    """The damping floor: ``--min-damping``, ``[uncertainty] min_damping`` or the default."""
+    from ._damping import DEFAULT_MIN_DAMPING
+
+    if min_damping is not None:
+        if not 0 <= float(min_damping) < 1:
+            raise InputError(f"`--min-damping` must be a damping ratio in [0, 1); got "
+                             f"{min_damping!r}")
+        return float(min_damping)
+    unc = problem.uncertainty
+    return DEFAULT_MIN_DAMPING if unc is None or unc.min_damping is None else unc.min_damping
+
+
+def _robust_box_part(problem, design, robust, loop, floor, cpu, samples, seed, say):
+    """``(robust_certificate dict, findings)`` or ``None`` (issue 9)."""
+    if robust is None:
+        return None
+    from fsf_opt.model.uncertainty import scaling_box
+
+    from ._robust_cert import robust_certificate, robust_findings
+
+    if robust == "problem":
+        unc = problem.uncertainty
+        if unc is None or not unc.parameters:
+            raise InputError(f"`--robust` without a percentage needs an [uncertainty] box in "
+                             f"problem {problem.name!r}; give `--robust PCT` instead")
+    else:
+        from fsf_opt.model.perturb import polytope_vertices
+
+        polytope_vertices(problem, robust)  # validates PCT
+        unc = scaling_box(problem.structure, robust)
+    rob = robust_certificate(problem, design, unc, "both" if loop == "sampled" else loop,
+                             floor=floor, max_cpu=cpu, samples=samples if robust == "problem"
+                             else 0, seed=seed, truth=robust == "problem", progress=say)
+    return rob, robust_findings(rob)
 
 
 def _spillover_findings(design: Design, unstable: dict) -> list[str]:

@@ -21,13 +21,16 @@ def run_certify(args: argparse.Namespace) -> int:
     progress = lambda msg: print(f"  {msg}", file=sys.stderr, flush=True)  # noqa: E731
     cert = certify_design(problem, design, loop=args.loop, robust=args.robust,
                           samples=args.samples, seed=args.seed, scheduler=args.scheduler,
-                          progress=progress, sampled=_sampled_options(args))
+                          progress=progress, sampled=_sampled_options(args),
+                          min_damping=getattr(args, "min_damping", None))
     design_file = path if path.is_file() else path / "design.json"
     out = Path(args.out) if args.out else design_file.parent
     paths = write_report(cert, out, design_path=str(design_file))
     head = f"{problem.name} ({design.method}): {cert.verdict.upper()}"
     if cert.robust is not None and cert.verdict == "certified":
         head += f" (nominal); robustness over the vertices: {cert.robust.verdict.upper()}"
+    if cert.robust_box is not None:
+        head += f"; robust over the box: {cert.robust_box['verdict'].upper()}"
     print(head)
     for f in cert.findings:
         print(f"  - {f}")

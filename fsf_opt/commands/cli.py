@@ -60,6 +60,16 @@ def _cmd_design(args: argparse.Namespace) -> int:
     return run_design(args)
 
 
+def _robust_pct(text: str) -> float | str:
+    """``--robust PCT``: a number (the percentage); bare ``--robust``: ``"problem"``."""
+    if text == "problem":
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"PCT must be a number; got {text!r}") from None
+
+
 def _cmd_certify(args: argparse.Namespace) -> int:
     from fsf_opt.commands.certify import run_certify
 
@@ -107,8 +117,13 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("certify", help="certify the closed loop of a design.json")
     sp.add_argument("design", help="path to design.json (or its directory)")
     sp.add_argument("--loop", default="ideal", choices=["ideal", "realised", "both"])
-    sp.add_argument("--robust", type=float, default=None, metavar="PCT",
-                    help="also check a +-PCT %% polytope of mass, stiffness and K_V")
+    sp.add_argument("--robust", type=_robust_pct, nargs="?", const="problem", default=None,
+                    metavar="PCT",
+                    help="prove robustness over the problem's [uncertainty] box (no PCT) or "
+                         "over +-PCT %% on mass, stiffness and K_V")
+    sp.add_argument("--min-damping", type=float, default=None, metavar="ZETA",
+                    help="required damping ratio of every closed-loop pole (default: "
+                         "[uncertainty] min_damping, else 1e-4); below it: MARGINAL")
     sp.add_argument("--out", default=None, help="output directory (default: next to the design)")
     sp.add_argument("--problem", default=None, help="override the problem named in the design")
     sp.add_argument("--samples", type=int, default=200,

@@ -74,6 +74,7 @@ class Problem:
     calibration: Calibration | None = None
     source: str = ""
     path: str = ""
+    uncertainty: Any = None  # fsf_opt.model.uncertainty.Uncertainty ([uncertainty], issue 9)
 
     @property
     def elastic_stiffness(self) -> np.ndarray:
@@ -299,7 +300,7 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
     if not isinstance(data, dict):
         raise ProblemFileError("a problem must be a TOML table")
     known = {"name", "title", "source", "structure", "calibration", "fractional", "weights",
-             "sensors", "baseline", "realisation", "family"}
+             "sensors", "baseline", "realisation", "family", "uncertainty"}
     extra = set(data) - known
     if extra:
         raise ProblemFileError(f"unknown top-level key(s) {', '.join(sorted(extra))}; known: "
@@ -362,11 +363,18 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
     sections = rsec.get("sections", 9)
     if not isinstance(sections, int) or sections < 1:
         raise InputError(f"`realisation.sections` must be an integer >= 1; got {sections!r}")
+    from fsf_opt.model.uncertainty import parse_uncertainty
+
+    unc = parse_uncertainty(data.get("uncertainty"), kind=ssec.get("kind", "matrices"),
+                            ssec=ssec, structure=structure, zeta0=zeta, data=data, path=path,
+                            calibrated=dict(zip(calib.names, calib.parameters, strict=True))
+                            if calib else {})
     return Problem(name=str(data.get("name", name)), title=str(data.get("title", name)),
                    structure=structure, n=n, Q=Q, R=R, X0_spec=x0, damping_ratio=zeta,
                    candidates=cand, orders=orders, budget=budget, baseline=base,
                    band=(float(band[0]), float(band[1])), sections=sections,
-                   calibration=calib, source=str(data.get("source", "")), path=path)
+                   calibration=calib, source=str(data.get("source", "")), path=path,
+                   uncertainty=unc)
 
 
 def _expand_labels(values: Any, s: Structure, field_name: str) -> tuple[str, ...]:

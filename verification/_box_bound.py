@@ -1,0 +1,160 @@
+r"""Rigorous eigenvalue inclusion for ``A(q)`` over a parameter box (issue 9).
+
+For an :class:`~verification._affine_loop.AffineLoop`
+``A(q) = A_fix + P L M(q)^-1 F(q)`` and a box ``|q - c| <= w`` (entrywise), with the
+eigen-decomposition ``A(c) V = V Lambda`` computed at the centre and ``W ~ V^-1``,
+
+.. math:: V^{-1} A(q) V = \Lambda + \sum_k \delta_k \Phi_k + Z(q),
+          \qquad |Z(q)| \le \bar Z \text{ entrywise, for every } q \text{ in the box,}
+
+with ``delta = q - c`` and ``Phi_k = W P L M_c^-1 (F_k - M_k X_c) V`` the exact first
+derivative.  The remainder bound (Neumann series, Horn & Johnson 1985 §5.6): with
+``Minv ~ M(c)^-1``, ``M(q)^-1 F(q) = (I + H)^-1 Y``, ``H = (Minv M(c) - I) +
+sum delta_k Minv M_k``, ``Y = Minv F(q)``, one has exactly
+
+.. math:: (I+H)^{-1} Y - X_c - \textstyle\sum_k \delta_k (G_k - H_k X_c)
+          = (I+H)^{-1} H^2 Y - E_c Y - H_1 \textstyle\sum_k \delta_k G_k,
+
+and ``|(I+H)^-1| <= I + Hbar + h^2/(1-h) J`` (``h = ||Hbar||_inf < 1``, ``J`` all ones).
+``W V = I + E`` is accounted for by ``V^-1 = (I+E)^-1 W``.  Every product carries a
+rounding bound (midpoint-radius arithmetic, Rump 1999; the product error bound
+``|fl(AB) - AB| <= gamma_k |A||B|``, Higham 2002, §3.5), so ``Zbar`` holds for the
+exact matrices of the model (the floating-point FE, filter and gain data taken as exact).
+
+References
+----------
+S. M. Rump, "Fast and parallel interval arithmetic", BIT 39 (1999) 534-554.
+N. J. Higham, *Accuracy and Stability of Numerical Algorithms*, 2nd ed., SIAM 2002.
+R. A. Horn, C. R. Johnson, *Matrix Analysis*, Cambridge 1985 (Neumann series, §5.6;
+Gershgorin, §6.1).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from ._affine_loop import AffineLoop
+
+_U = np.finfo(float).eps / 2
+
+
+def _gam(k: int) -> float:
+    """A safe ``gamma`` for a length-``k`` complex inner product (Higham 2002, Lemma 3.5)."""
+    return 4.0 * (k + 2) * _U / (1 - 4.0 * (k + 2) * _U)
+
+
+def _mul(a: np.ndarray, ea: np.ndarray | float, b: np.ndarray, eb: np.ndarray | float
+         ) -> tuple[np.ndarray, np.ndarray]:
+    """``(fl(a b), radius)``: ``|a_true b_true - fl(a b)| <= radius`` when
+    ``|a_true - a| <= ea`` and ``|b_true - b| <= eb`` (midpoint-radius product)."""
+    c = a @ b
+    aa, ab = np.abs(a), np.abs(b)
+    r = _gam(a.shape[1]) * (aa @ ab)
+    if np.any(ea):
+        r = r + (ea @ (ab + eb) if np.ndim(ea) else ea * (np.sum(ab + eb, axis=0)))
+    if np.any(eb):
+        r = r + (aa @ eb if np.ndim(eb) else eb * np.sum(aa, axis=1, keepdims=True))
+    return c, r * (1 + 4 * _gam(a.shape[1]))
+
+
+@dataclass(frozen=True)
+class BoxBound:
+    """``V^-1 A(q) V = Lambda + sum delta_k Phi_k + Z``, ``|Z| <= Zbar``, on one box.
+
+    Attributes
+    ----------
+    lam
+        Eigenvalues of ``A(c)`` (the diagonal of ``Lambda``).
+    phi
+        ``(n, K)`` diagonals of ``Phi_k`` (first-order eigenvalue motion per unit delta).
+    w
+        Half-widths of the box.
+    zdiag
+        ``Zbar_ii``.
+    off
+        ``(n, n)`` bound on the off-diagonal entries, ``sum_k w_k |Phi_k| + Zbar``
+        (diagonal set to zero).
+    ok
+        False when the Neumann series does not converge on this box (``h >= 1``).
+    """
+
+    lam: np.ndarray
+    phi: np.ndarray
+    w: np.ndarray
+    zdiag: np.ndarray
+    off: np.ndarray
+    ok: bool = True
+
+
+def box_bound(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray) -> BoxBound:
+    """The rigorous decomposition of ``A(q)`` over the box ``[lo, hi]`` (module docstring)."""
+    c = 0.5 * (lo + hi)
+    w = 0.5 * (hi - lo)
+    w = np.nextafter(w, np.inf) * (1 + 4 * _U)   # covers the rounding of c and w
+    Mc, Fc = loop.parts(c)
+    Minv = np.linalg.inv(Mc)
+    Xc = Minv @ Fc
+    Ac = loop.A_fix.copy()
+    Ac[loop.rows] += loop.L @ Xc
+    lam, V = sla.eig(Ac)
+    Wm = np.linalg.inv(V)
+    n, N = Ac.shape[0], Mc.shape[0]
+    K = len(loop.Mk)
+    # E = W V - I and the spectrum residual D0 = W A_c V - Lambda (A_c with its own error)
+    WV, eWV = _mul(Wm, 0.0, V, 0.0)
+    Ebar = np.abs(WV - np.eye(n)) + eWV
+    Ec_, eEc = _mul(Minv, 0.0, Mc, 0.0)
+    Hc = np.abs(Ec_ - np.eye(N)) + eEc + 2 * _U * np.abs(Ec_)   # |Minv M(c) - I|
+    X, eX = _mul(Minv, 0.0, Fc, 0.0)
+    WL, eWL = _mul(Wm[:, loop.rows], 0.0, loop.L, 0.0)
+    XV, eXV = _mul(X, eX, V, 0.0)
+    WfV, eWfV = _mul(*_mul(Wm, 0.0, loop.A_fix, 0.0), V, 0.0)
+    T1, eT1 = _mul(WL, eWL, XV, eXV)
+    D0 = WfV + T1 - np.diag(lam)
+    Zbar = np.abs(D0) + eWfV + eT1 + 2 * _U * (np.abs(WfV) + np.abs(T1))
+    phi = np.zeros((n, K), complex)
+    off = np.zeros((n, n))
+    H1 = np.zeros((N, N))
+    GV = np.zeros((N, n))
+    for k in range(K):
+        Mk, Fk = loop.Mk[k], loop.Fk[k]
+        Y, eY = np.zeros((N, n), complex), np.zeros((N, n))
+        if Fk is not None:
+            FV, eFV = _mul(Fk, 0.0, V, 0.0)
+            G, eG = _mul(Minv, 0.0, FV, eFV)
+            Y, eY = Y + G, eY + eG
+            GV += w[k] * (np.abs(G) + eG)
+        if Mk is not None:
+            Hk, eHk = _mul(Minv, 0.0, Mk, 0.0)
+            HX, eHX = _mul(Hk, eHk, XV, eXV)
+            Y, eY = Y - HX, eY + eHX
+            H1 += w[k] * (np.abs(Hk) + eHk)
+        Ph, ePh = _mul(WL, eWL, Y, eY)
+        phi[:, k] = np.diag(Ph)
+        off += w[k] * np.abs(Ph)
+        Zbar += w[k] * ePh
+    Hbar = (Hc + H1) * (1 + 4 * _U * N)
+    h = float(np.max(np.sum(Hbar, axis=1)))
+    if not h < 0.5:
+        return BoxBound(lam, phi, w, np.full(n, np.inf), np.full((n, n), np.inf), ok=False)
+    # remainder R V: |R V| <= Nb Hbar Hbar YVbar + Hc YVbar + H1 GV
+    YV = (np.abs(XV) + eXV) + GV
+    t = Hbar @ (Hbar @ YV)
+    t = t + Hbar @ t + (h * h / (1 - h)) * np.sum(t, axis=0, keepdims=True)
+    RV = (t + Hc @ YV + H1 @ GV) * (1 + 8 * _gam(N))
+    Zbar += (np.abs(WL) + eWL) @ RV * (1 + 4 * _gam(N))
+    # |T| bound and the (I+E)^-1 E term
+    Tb = np.abs(np.diag(lam)) + Zbar + off
+    e = float(np.max(np.sum(Ebar, axis=1)))
+    if not e < 0.5:
+        return BoxBound(lam, phi, w, np.full(n, np.inf), np.full((n, n), np.inf), ok=False)
+    ET = Ebar @ Tb
+    ET = ET + (e * e / (1 - e)) * np.sum(Tb, axis=0, keepdims=True)
+    Zbar = (Zbar + ET * (1 + 4 * _gam(n))) * (1 + 4 * _gam(n))
+    zdiag = np.diag(Zbar).copy()
+    off = off + Zbar
+    np.fill_diagonal(off, 0.0)
+    return BoxBound(lam=lam, phi=phi, w=w, zdiag=zdiag, off=off)

@@ -1,0 +1,231 @@
+r"""Robust stability over a parameter box, proved by branch and bound (issue 9).
+
+On each sub-box :func:`verification._box_bound.box_bound` gives, for every ``q`` in it,
+``V^-1 A(q) V = Lambda + sum_k delta_k Phi_k + Z(q)`` with ``|Z| <= Zbar``.  Gershgorin's
+theorem (Horn & Johnson 1985, Thm 6.1.1 and its counting corollary 6.1.3, applied to
+``D^-1 B D`` for positive diagonal ``D``) then places the eigenvalues:
+
+* centre of disk ``i``: ``lambda_i + sum_k delta_k phi_ik + z_ii`` -- a zonotope ``Z_i``
+  (``|delta_k| <= w_k``) widened by ``Zbar_ii``: the first-order motion of the
+  eigenvalue is followed exactly, not bounded by a disk;
+* radius: ``r_i = sum_{j != i} Obar_ij`` (plain), or, for an isolated eigenvalue,
+  ``t r_i`` under the scaling ``D = diag(t, .., 1 (at i), .., t)``, which makes the
+  radius second order in ``w`` whenever the disk stays disjoint from the others
+  (whose radii grow by ``Obar_ji (1/t - 1)``).
+
+Counting (for every ``q`` at once, since all bounds hold on the whole box): disks that
+may touch (lower bound of ``|c_i - c_j|`` not above ``r_i + r_j``) form components; a
+component of ``k`` disks disjoint from the rest holds exactly ``k`` eigenvalues.  A
+component is proved stable if every plain set ``Z_i + disk(r_i + Zbar_ii)`` lies in the
+stable region, or if each of its members is isolated, the isolated disks are pairwise
+disjoint (so they hold ``k`` distinct eigenvalues, all of the component's) and each lies
+in the region.  A convex set lies in ``{|arg z| >= theta}`` if it lies in a half-plane
+``H_phi = {Im(z e^{-i phi}) >= 0}`` with ``theta <= phi <= pi - theta`` (``theta <=
+pi/2``), or in both ``H_theta`` and ``H_{pi - theta}`` (``theta > pi/2``); the minimum of
+``Im(z e^{-i phi})`` over ``Z_i + disk(rho)`` is exact: ``Im(lambda e^{-i phi}) -
+sum_k w_k |Im(phi_ik e^{-i phi})| - rho``.
+
+Regions: ideal loop ``|arg lambda| > g pi/2`` (Matignon); a damping floor ``zeta`` of
+the physical poles ``s = lambda^n`` is ``|arg lambda| >= (pi/2 + asin zeta)/n``; realised
+loop ``|arg lambda| >= pi/2 + asin zeta``.  A box that fails is split in half along
+the parameter with the largest first-order effect on the failing eigenvalues, within a
+budget of boxes and CPU seconds.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+from ._affine_loop import AffineLoop
+from ._box_bound import BoxBound, box_bound
+
+_T_GRID = np.array([1.0, 0.3, 0.1, 0.03, 0.01, 3e-3, 1e-3, 3e-4, 1e-4])
+_N_PHI = 9
+
+
+def required_angle(kind: str, order: float, zeta: float) -> float:
+    """``theta`` of the region ``|arg lambda| >= theta`` for damping ratio ``zeta``
+    (``zeta = 0``: the stability boundary)."""
+    base = np.pi / 2 + np.arcsin(zeta)
+    return base * order if kind == "ideal" else base
+
+
+def _set_min(lam, phi, w, rho, ang) -> np.ndarray:
+    """``min Im(z e^{-i ang})`` over ``Z_i + disk(rho)`` for every set ``i``."""
+    e = np.exp(-1j * ang)
+    lin = np.abs((phi * e).imag) @ w
+    val = (lam * e).imag - lin - rho
+    scale = np.abs(lam) + np.abs(phi) @ w + rho
+    return val - 1e-13 * scale
+
+
+def _sets_in_region(lam, phi, w, rho, theta: float) -> np.ndarray:
+    """Whether each set lies in ``{|arg z| >= theta}`` (module docstring)."""
+    if theta > np.pi / 2:
+        return (_set_min(lam, phi, w, rho, theta) > 0) \
+            & (_set_min(lam, phi, w, rho, np.pi - theta) > 0)
+    ok = np.zeros(lam.size, bool)
+    for ang in np.linspace(theta, np.pi - theta, _N_PHI):
+        ok |= _set_min(lam, phi, w, rho, ang) > 0
+    return ok
+
+
+@dataclass
+class BoxAnalysis:
+    """Disks of one box: components, plain and isolated radii (independent of ``theta``)."""
+
+    bound: BoxBound
+    labels: np.ndarray
+    plain: np.ndarray
+    iso: np.ndarray
+    iso_ok: np.ndarray  # per component: every member isolated and pairwise disjoint
+
+    def passes(self, theta: float) -> tuple[bool, np.ndarray]:
+        """``(proved, failing sets)`` for the region ``|arg| >= theta``."""
+        b = self.bound
+        if not b.ok:
+            return False, np.ones(b.lam.size, bool)
+        p_ok = _sets_in_region(b.lam, b.phi, b.w, self.plain + b.zdiag, theta)
+        i_ok = _sets_in_region(b.lam, b.phi, b.w, self.iso + b.zdiag, theta)
+        ncomp = int(self.labels.max()) + 1 if self.labels.size else 0
+        comp_plain = np.ones(ncomp, bool)
+        comp_iso = self.iso_ok.copy()
+        np.logical_and.at(comp_plain, self.labels, p_ok)
+        np.logical_and.at(comp_iso, self.labels, i_ok)
+        comp = comp_plain | comp_iso
+        fail = ~comp[self.labels]
+        return bool(comp.all()), fail
+
+
+def perron_scaling(O: np.ndarray) -> np.ndarray:
+    """Positive ``d`` with ``O d ~ rho(O) d`` (power iteration on ``O + eps``): under
+    ``D^-1 O D`` every Gershgorin radius is about ``rho(O)``, the least uniform radius."""
+    n = O.shape[0]
+    eps = 1e-3 * float(O.max(initial=0.0)) / max(n, 1) + 1e-300
+    d = np.ones(n)
+    for _ in range(60):
+        d_new = O @ d + eps * d.sum()
+        d_new /= d_new.max()
+        if np.max(np.abs(d_new - d)) < 1e-6:
+            d = d_new
+            break
+        d = d_new
+    return np.maximum(d, 1e-150)
+
+
+def analyse_box(bound: BoxBound, scaling: np.ndarray | None = None) -> BoxAnalysis:
+    """Components of the touch graph and the isolating scalings (module docstring), for
+    the Gershgorin disks of ``D^-1 B D`` with ``D = diag(scaling)`` (default ``I``)."""
+    n = bound.lam.size
+    if not bound.ok:
+        z = np.zeros(n)
+        return BoxAnalysis(bound, np.zeros(n, int), z + np.inf, z + np.inf, np.zeros(1, bool))
+    O = bound.off
+    if scaling is not None:
+        O = O * scaling[None, :] / scaling[:, None]
+    r = O.sum(axis=1)
+    s = np.abs(bound.phi) @ bound.w + bound.zdiag
+    d = np.abs(bound.lam[:, None] - bound.lam[None, :]) - s[:, None] - s[None, :]
+    touch = d <= r[:, None] + r[None, :]
+    np.fill_diagonal(touch, False)
+    ncomp, labels = connected_components(csr_matrix(touch), directed=False)
+    iso = np.full(n, np.inf)
+    for t in _T_GRID:
+        # disk i under D_i: radius t r_i; disk j: r_j - O_ji + O_ji / t
+        rj = r[None, :] - O.T + O.T / t
+        sep = d > t * r[:, None] + rj
+        np.fill_diagonal(sep, True)
+        good = sep.all(axis=1)
+        iso = np.where(good, np.minimum(iso, t * r), iso)
+    iso_ok = np.ones(ncomp, bool)
+    np.logical_and.at(iso_ok, labels, np.isfinite(iso))
+    pair = d <= iso[:, None] + iso[None, :]
+    np.fill_diagonal(pair, False)
+    same = labels[:, None] == labels[None, :]
+    clash = np.any(pair & same, axis=1)
+    np.logical_and.at(iso_ok, labels, ~clash)
+    return BoxAnalysis(bound, labels, r, iso, iso_ok)
+
+
+def proved_angle(an: BoxAnalysis, lo: float = 0.0, hi: float = np.pi) -> float:
+    """The largest ``theta`` (bisection, 1e-9 rad) for which the box is proved; -inf if none."""
+    if not an.passes(lo + 1e-15)[0]:
+        return -np.inf
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if an.passes(mid)[0] else (lo, mid)
+        if hi - lo < 1e-9:
+            break
+    return lo
+
+
+@dataclass
+class BoxResult:
+    """Outcome of :func:`prove_box` over one loop."""
+
+    proved: bool
+    theta: float
+    boxes: int
+    remaining: list = field(default_factory=list)  # [(lo, hi)] not proved
+    min_angle: float = np.inf   # least proved |arg| over the proved boxes
+    cpu_s: float = 0.0
+    reason: str = ""
+
+
+def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
+              max_boxes: int = 400, max_cpu: float = 60.0) -> BoxResult:
+    """Prove ``|arg lambda(A(q))| >= theta`` for every ``q`` in ``[lo, hi]`` by branch and
+    bound (module docstring); unproved sub-boxes are returned when the budget runs out."""
+    t0 = time.process_time()
+    queue = deque([(np.asarray(lo, float), np.asarray(hi, float))])
+    done, min_angle = 0, np.inf
+    while queue:
+        if done >= max_boxes or time.process_time() - t0 > max_cpu:
+            why = (f"budget of {max_boxes} boxes" if done >= max_boxes
+                   else f"budget of {max_cpu:g} CPU s")
+            return BoxResult(False, theta, done, list(queue), min_angle,
+                             time.process_time() - t0, f"{why} used up; {len(queue)} "
+                             "sub-box(es) remain unproved")
+        blo, bhi = queue.popleft()
+        done += 1
+        bound = box_bound(loop, blo, bhi)
+        an = analyse_box(bound)
+        ok, fail = an.passes(theta)
+        if not ok and bound.ok:
+            an2 = analyse_box(bound, perron_scaling(bound.off))
+            ok2, fail2 = an2.passes(theta)
+            if ok2 or fail2.sum() < fail.sum():
+                an, ok, fail = an2, ok2, fail2
+        if ok:
+            min_angle = min(min_angle, proved_angle(an, lo=theta))
+            continue
+        k = _split_axis(an.bound, fail, blo, bhi)
+        if k < 0:
+            return BoxResult(False, theta, done, [(blo, bhi), *queue], min_angle,
+                             time.process_time() - t0, "a sub-box cannot be split further")
+        mid = 0.5 * (blo[k] + bhi[k])
+        a_hi, b_lo = bhi.copy(), blo.copy()
+        a_hi[k], b_lo[k] = mid, mid
+        queue.extend([(blo, a_hi), (b_lo, bhi)])
+    return BoxResult(True, theta, done, [], min_angle, time.process_time() - t0,
+                     f"proved on {done} sub-box(es)")
+
+
+def _split_axis(b: BoxBound, fail: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> int:
+    """The parameter with the largest first-order effect on the failing eigenvalues."""
+    width = hi - lo
+    if not np.any(width > 1e-12 * np.maximum(1.0, np.abs(hi))):
+        return -1
+    if not b.ok or not np.isfinite(b.phi).all():
+        score = width / np.maximum(np.abs(hi), 1e-300)
+    else:
+        score = np.sum(np.abs(b.phi[fail]), axis=0) * b.w
+        score = score + 1e-3 * width / np.maximum(np.abs(hi), 1e-300) * score.max(initial=0)
+    score[width <= 1e-12 * np.maximum(1.0, np.abs(hi))] = -1
+    return int(np.argmax(score))

@@ -1,0 +1,150 @@
+"""The robust certificate of a design over a parameter box (issue 9, ``--robust``).
+
+For each loop (ideal, realised; and the same on the truth model) the verdict is
+
+* **robust** -- proved over the whole box (:func:`verification._robust_box.prove_box`)
+  that every eigenvalue lies in the stable region *with* the damping floor;
+* **marginal** -- proved robustly stable, but the floor is not met everywhere (a point
+  below it was found) or could not be proved;
+* **not robust** -- a parameter point where the exact eigen test (Matignon 1996) finds
+  an unstable eigenvalue, found by :func:`verification._worst_case.worst_case`;
+* **inconclusive** -- neither a proof nor an unstable point within the budget; the
+  unproved sub-boxes are listed.
+
+"robust" is never given for a box with an unstable point: the proof covers every
+point of the box (rigorous bounds, :mod:`verification._box_bound`).  Monte-Carlo samples
+are added as evidence only.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from fsf_opt.fractional.design import Design
+from fsf_opt.model.problem import Problem
+from fsf_opt.model.uncertainty import Uncertainty
+
+from ._affine_loop import AffineLoop, loops_for
+from ._robust_box import prove_box, required_angle
+from ._worst_case import angle_margin, worst_case
+
+
+def _damping_of(theta: float, kind: str, order: float) -> float:
+    """Least physical damping ratio implied by ``|arg lambda| >= theta``."""
+    if not np.isfinite(theta):
+        return float("nan")
+    phys = theta / order if kind == "ideal" else theta
+    return float(np.sin(min(phys, np.pi) - np.pi / 2))
+
+
+def loop_verdict(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, names: tuple, *,
+                 floor: float, max_cpu: float, max_boxes: int, seed: int = 0) -> dict:
+    """Robust verdict of one affine loop over ``[lo, hi]`` (module docstring)."""
+    from ._eigen import eigen_test
+
+    t0 = time.process_time()
+    wc = worst_case(loop, lo, hi, seed=seed)
+    point = dict(zip(names, (float(x) for x in wc.q), strict=True))
+    theta0 = required_angle(loop.kind, loop.order, 0.0)
+    theta_f = required_angle(loop.kind, loop.order, floor)
+    n = round(1 / loop.order) if loop.kind == "ideal" else 1
+    out = {"worst_point": point, "worst_margin_rad": wc.margin_rad,
+           "worst_damping": _damping_of(wc.margin_rad + theta0, loop.kind, loop.order),
+           "search_evaluations": wc.evaluations, "floor": floor}
+    if wc.margin_rad < 0:
+        rep = eigen_test(loop.matrix(wc.q), loop.order)
+        if not rep.stable:
+            s = complex(wc.eigenvalue) ** n
+            out.update(verdict="not robust", unstable_pole={"s_real": s.real,
+                       "s_imag": abs(s.imag)}, cpu_s=time.process_time() - t0,
+                       reason=f"unstable at {_point_text(point)} (exact eigen test)")
+            return out
+    target = theta_f if wc.margin_rad + theta0 >= theta_f else theta0
+    res = prove_box(loop, lo, hi, target, max_boxes=max_boxes,
+                    max_cpu=max(1.0, max_cpu - (time.process_time() - t0)))
+    out.update(boxes=res.boxes, proved_damping=_damping_of(res.min_angle, loop.kind,
+                                                           loop.order) if res.proved else None,
+               proved_margin_rad=(res.min_angle - theta0) if res.proved else None,
+               remaining=[{"low": lo_.tolist(), "high": hi_.tolist()}
+                          for lo_, hi_ in res.remaining[:10]],
+               n_remaining=len(res.remaining))
+    if res.proved:
+        verdict = "robust" if target == theta_f else "marginal"
+        why = (f"proved on {res.boxes} sub-box(es): every pole damped at least "
+               f"{out['proved_damping']:.3g}" + ("" if verdict == "robust" else
+                f"; below the floor {floor:.3g} at {_point_text(point)} "
+                f"(damping {out['worst_damping']:.3g})"))
+    else:
+        verdict = "inconclusive"
+        why = res.reason
+    out.update(verdict=verdict, reason=why, cpu_s=time.process_time() - t0)
+    return out
+
+
+def _point_text(point: dict) -> str:
+    return ", ".join(f"{k} = {v:.5g}" for k, v in point.items())
+
+
+def monte_carlo(loops: dict[str, AffineLoop], lo, hi, samples: int, seed: int) -> dict:
+    """Exact eigen tests at ``samples`` seeded uniform points (evidence, not a proof)."""
+    rng = np.random.default_rng(seed)
+    qs = rng.uniform(lo, hi, size=(samples, len(lo)))
+    out = {}
+    for name, loop in loops.items():
+        m = np.array([angle_margin(loop.matrix(q), loop.kind, loop.order)[0] for q in qs])
+        out[name] = {"samples": samples, "seed": seed, "n_unstable": int(np.sum(m <= 0)),
+                     "worst_margin_rad": float(m.min()),
+                     "evidence": "sampled eigen tests (not a certificate)"}
+    return out
+
+
+def robust_certificate(problem: Problem, design: Design, unc: Uncertainty, loop: str, *,
+                       floor: float, max_cpu: float = 60.0, max_boxes: int = 2000,
+                       samples: int = 0, seed: int = 0, truth: bool = True,
+                       progress=None) -> dict:
+    """Verdicts over the box ``unc`` for every requested loop, and on the truth model.
+
+    Returns ``{"box": ..., "loops": {name: verdict dict}, "montecarlo": ...}``; names are
+    ``ideal``, ``realised``, ``truth ideal``, ``truth realised``.
+    """
+    say = progress or (lambda msg: None)
+    lo, hi = unc.box()
+    out: dict = {"box": {p.name: [p.low, p.high] for p in unc.parameters},
+                 "floor": floor, "loops": {}}
+    models = [("", problem, design, unc)]
+    if truth and unc.truth is not None:
+        from fsf_opt.model.truth import truth_design, truth_problem
+
+        tp, labels = truth_problem(problem)
+        models.append(("truth ", tp, truth_design(design, labels, tp),
+                       tp.uncertainty if tp.uncertainty is not None else unc))
+    for prefix, prob, des, u in models:
+        loops = loops_for(prob, des, u, loop)
+        for name, al in loops.items():
+            say(f"robust {prefix}{name} loop: {al.A_fix.shape[0]} states, box "
+                f"{u.describe()}")
+            out["loops"][prefix + name] = loop_verdict(
+                al, *u.box(), u.names, floor=floor, max_cpu=max_cpu, max_boxes=max_boxes,
+                seed=seed)
+        if samples and not prefix:
+            out["montecarlo"] = monte_carlo(loops, lo, hi, samples, seed)
+    order = ("not robust", "inconclusive", "marginal", "robust")
+    out["verdict"] = min((v["verdict"] for v in out["loops"].values()), key=order.index)
+    return out
+
+
+def robust_findings(rob: dict) -> list[str]:
+    """Plain-language findings of :func:`robust_certificate`."""
+    box = ", ".join(f"{k} in [{a:.4g}, {b:.4g}]" for k, (a, b) in rob["box"].items())
+    lines = [f"Robust certificate over the box {box} (damping floor {rob['floor']:.3g}): "
+             f"{rob['verdict'].upper()}."]
+    for name, v in rob["loops"].items():
+        lines.append(f"Robust, {name} loop: {v['verdict'].upper()} ({v['reason']}; "
+                     f"{v['cpu_s']:.1f} CPU s).")
+    for name, mc in (rob.get("montecarlo") or {}).items():
+        lines.append(f"Monte-Carlo, {name} loop: {mc['n_unstable']} of {mc['samples']} "
+                     f"random points (seed {mc['seed']}) unstable; worst angular margin "
+                     f"{mc['worst_margin_rad']:.3g} rad. Sampled evidence, not a proof.")
+    return lines
