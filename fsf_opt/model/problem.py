@@ -53,6 +53,7 @@ from fsf_opt.model.calibration import Calibration, calibrate_cached
 from fsf_opt.model.matrix_files import resolve_structure_files
 from fsf_opt.model.problem_sections import CALIBRATE, with_modal_damping
 from fsf_opt.model.structure import Structure
+from fsf_opt.model.uncertainty import parse_uncertainty
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -90,6 +91,7 @@ class Problem:
     calibration: Calibration | None = None
     source: str = ""
     path: str = ""
+    uncertainty: Any = None  # fsf_opt.model.uncertainty.Uncertainty ([uncertainty], issue 9)
 
     @property
     def elastic_stiffness(self) -> np.ndarray:
@@ -251,7 +253,7 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
     if not isinstance(data, dict):
         raise ProblemFileError("a problem must be a TOML table")
     known = {"name", "title", "source", "structure", "calibration", "fractional", "weights",
-             "sensors", "baseline", "realisation", "family"}
+             "sensors", "baseline", "realisation", "family", "uncertainty"}
     extra = set(data) - known
     if extra:
         raise ProblemFileError(f"unknown top-level key(s) {', '.join(sorted(extra))}; known: "
@@ -278,12 +280,18 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
             or not all(isinstance(b, int | float) for b in band) or not 0 < band[0] < band[1]):
         raise InputError(f"`realisation.band` must be [low, high] rad/s with 0 < low < high; "
                          f"got {band!r}")
+    ssec = ps.section(data, "structure", required=True)
+    unc = parse_uncertainty(data.get("uncertainty"), kind=ssec.get("kind", "matrices"),
+                            ssec=ssec, structure=structure, zeta0=zeta, data=data, path=path,
+                            calibrated=dict(zip(calib.names, calib.parameters, strict=True))
+                            if calib else {})
     return Problem(name=str(data.get("name", name)), title=str(data.get("title", name)),
                    structure=structure, n=n, Q=Q, R=R, X0_spec=x0, damping_ratio=zeta,
                    candidates=cand, orders=orders, budget=budget, baseline=base,
                    band=(float(band[0]), float(band[1])),
                    sections=ps.sections(rsec.get("sections", 9)),
-                   calibration=calib, source=str(data.get("source", "")), path=path)
+                   calibration=calib, source=str(data.get("source", "")), path=path,
+                   uncertainty=unc)
 
 
 def _structure(data: dict, base_dir: Path) -> tuple[Structure, Calibration | None]:
