@@ -10,6 +10,7 @@ from fsf_opt._io import check_output_dir
 from fsf_opt.commands._checks import MAX_SAMPLES, check_int, check_scheduler
 from fsf_opt.fractional.design import Design, check_design_fits
 from fsf_opt.model.problem import load_problem
+from fsf_opt.realised.variants import compare_realisations, design_realisation
 
 
 def check_certify_options(args: argparse.Namespace) -> None:
@@ -33,8 +34,9 @@ def run_certify(args: argparse.Namespace) -> int:
     check_certify_options(args)
     path = Path(args.design)
     design = Design.read(path)
-    problem = load_problem(args.problem or design.problem)
-    check_design_fits(problem, design)
+    shipped = load_problem(args.problem or design.problem)
+    check_design_fits(shipped, design)
+    problem = design_realisation(shipped, design)  # the band and sections it was made on
     design_file = path if path.is_file() else path / "design.json"
     out = check_output_dir(args.out or design_file.parent)
     progress = None if args.quiet else (
@@ -42,6 +44,8 @@ def run_certify(args: argparse.Namespace) -> int:
     cert = certify_design(problem, design, loop=args.loop, robust=args.robust,
                           samples=args.samples, seed=args.seed, scheduler=args.scheduler,
                           progress=progress, sampled=_sampled_options(args))
+    if args.loop in ("realised", "both"):
+        cert = _with_realisations(cert, shipped, problem, design)
     paths = write_report(cert, out, design_path=str(design_file))
     head = f"{problem.name} ({design.method}): {cert.verdict.upper()}"
     if cert.robust is not None and cert.verdict == "certified":
@@ -59,3 +63,19 @@ def _sampled_options(args: argparse.Namespace) -> dict | None:
         return None
     return {"rate": getattr(args, "rate", None), "method": getattr(args, "discretise", "tustin"),
             "memory": getattr(args, "memory", None), "delay": bool(getattr(args, "delay", False))}
+
+
+def _with_realisations(cert, shipped, problem, design):
+    """``cert`` with a finding on the design's ``J/J_lqr`` and stability across realisations
+    (:func:`fsf_opt.realised.variants.compare_realisations`)."""
+    import dataclasses
+
+    from fsf_opt.realised.variants import dependence_verdict, describe_variant
+
+    s = compare_realisations(shipped, design, own=problem)
+    parts = [f"{r['name']} [{r['band'][0]:.4g}, {r['band'][1]:.4g}] rad/s x {r['sections']}: "
+             f"{describe_variant(r)}" for r in s["variants"]]
+    verdict = dependence_verdict(s).replace("realisation-dependent", "REALISATION-DEPENDENT")
+    finding = f"Across realisations of the fractional channels ({'; '.join(parts)}): {verdict}."
+    return dataclasses.replace(cert, findings=tuple(cert.findings) + (finding,),
+                               meta=dict(cert.meta, realisations=s))

@@ -106,6 +106,12 @@ def build_parser() -> argparse.ArgumentParser:
                     help="minimum ideal-loop angular margin, rad (nlp; default 1e-7)")
     sp.add_argument("--validate", action="store_true",
                     help="nlp: also enumerate every sensor subset and report the gap")
+    sp.add_argument("--band", default=None, metavar="LOW,HIGH|auto",
+                    help="Oustaloup band in rad/s instead of the problem file's; auto: a "
+                         "decade below the first to a decade above the highest FE mode "
+                         "(without --sections: the file's sections per decade)")
+    sp.add_argument("--sections", type=int, default=None,
+                    help="Oustaloup sections per channel instead of the problem file's")
     sp.add_argument("--scheduler", default=None,
                     help="Dask scheduler for subset sweeps: threads (default), processes, "
                          "serial, or tcp://HOST:PORT")

@@ -12,6 +12,12 @@ from fsf_opt.commands._checks import check_float, check_int, check_scheduler
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import Problem, load_problem
 from fsf_opt.optimise.methods import make_design
+from fsf_opt.realised.variants import (
+    compare_realisations,
+    format_realisations,
+    override_realisation,
+    parse_band,
+)
 
 
 def default_out(problem_name: str, method: str) -> Path:
@@ -25,14 +31,26 @@ def check_design_options(args: argparse.Namespace) -> None:
     check_float(args.min_margin, "--min-margin")
     check_float(args.min_ideal_margin, "--min-ideal-margin", high=math.pi)
     check_scheduler(args.scheduler)
+    check_realisation_options(args)
     if args.out:
         check_output_dir(args.out)
+
+
+def check_realisation_options(args: argparse.Namespace) -> None:
+    """``--band LOW,HIGH|auto`` and ``--sections N`` (1 to 200), before computing."""
+    from fsf_opt.model.problem_sections import MAX_SECTIONS
+
+    if getattr(args, "band", None) is not None:
+        parse_band(args.band)
+    check_int(getattr(args, "sections", None), "--sections", 1, MAX_SECTIONS)
 
 
 def run_design(args: argparse.Namespace) -> int:
     """CLI handler: returns 0 on success (errors propagate as FsfError)."""
     check_design_options(args)
-    problem = load_problem(args.problem)
+    shipped = load_problem(args.problem)
+    problem = override_realisation(shipped, getattr(args, "band", None),
+                                   getattr(args, "sections", None))
     out = Path(args.out) if args.out else check_output_dir(default_out(problem.name,
                                                                        args.method))
     progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
@@ -41,6 +59,8 @@ def run_design(args: argparse.Namespace) -> int:
                          validate=args.validate, scheduler=args.scheduler, progress=progress)
     design = design.with_(info=dict(design.info, verification=verification_summary(problem,
                                                                                    design)))
+    realisations = compare_realisations(shipped, design, own=problem)
+    design = design.with_(objective=dict(design.objective, realisations=realisations))
     path = write_artefacts(out, {"design.json": json_bytes(design.to_dict())})["design.json"]
     obj = design.objective
     chans = ", ".join(str(c) for c in design.channels)
@@ -54,6 +74,11 @@ def run_design(args: argparse.Namespace) -> int:
     if isinstance(io, dict) and io.get("feasible") and obj:  # orders 0, 1 on the same sensors
         print(f"  integer channels only (orders 0, 1): J = {io['J']:.6g}, "
               f"J/J_lqr = {io['ratio']:.6g}")
+    if realisations["dependent"] or getattr(args, "band", None) is not None \
+            or getattr(args, "sections", None) is not None:
+        print("  J/J_lqr across realisations:")
+        for line in format_realisations(realisations):
+            print(line)
     val = design.info.get("validation")
     if isinstance(val, dict) and val.get("gap") is not None:
         print(f"  exhaustive enumeration: gap J_selected/J_best - 1 = {val['gap']:.3g}")

@@ -67,6 +67,7 @@ def run_implement(args: argparse.Namespace) -> int:
     from fsf_opt.model.problem import load_problem
     from fsf_opt.realised.controller_export import controller_files
     from fsf_opt.realised.discrete import band_warning, check_rate, discretise
+    from fsf_opt.realised.variants import design_realisation
     from verification._rates import sampled_part
     from verification.design import _nearest_modes
 
@@ -78,7 +79,7 @@ def run_implement(args: argparse.Namespace) -> int:
     design_file = path if path.is_file() else path / "design.json"
     out = check_output_dir(args.out or design_file.parent)
     design = Design.read(path)
-    problem = load_problem(args.problem or design.problem)
+    problem = design_realisation(load_problem(args.problem or design.problem), design)
     ctrl = discretise(problem, design, rate, method=args.discretise, memory=args.memory)
     files = controller_files(ctrl, problem=problem, design=design, delay=args.delay)
     cert, _, text, _ = sampled_part(
