@@ -155,3 +155,29 @@ def test_abe_faithful_design(tmp_path, capsys):
     assert d["objective"]["ratio"] == pytest.approx(1.1306, abs=2e-3)
     assert main(["certify", str(out), "--loop", "both", "--quiet"]) == 0
     assert "realisation-independent" in capsys.readouterr().out
+
+
+def test_large_realised_loops_are_not_evaluated(monkeypatch):
+    import fsf_opt.realised.variants as variants
+    from fsf_opt.thesis.baseline import transform_baseline
+
+    p = load_problem("two_dof")
+    design = transform_baseline(p).design
+    monkeypatch.setattr(variants, "MAX_VARIANT_STATES", 10)
+    s = compare_realisations(p, design)
+    assert s["variants"] == [] and s["dependent"] is None and "above 10" in s["skipped"]
+    assert format_realisations(s)[-1].strip().startswith("variants not evaluated")
+
+
+def test_problem_file_band_auto(tmp_path):
+    from problems import PROBLEM_DIR
+
+    text = (PROBLEM_DIR / "two_dof.toml").read_text()
+    head, _, _ = text.partition("[realisation]")
+    path = tmp_path / "auto.toml"
+    path.write_text(head + '[realisation]\nband = "auto"\nsections = 7\n')
+    p = load_problem(str(path))
+    assert p.band == pytest.approx((2.8284271 / 10, 40.0), rel=1e-6) and p.sections == 7
+    path.write_text(head + '[realisation]\nband = "wide"\n')
+    with pytest.raises(InputError, match="realisation.band"):
+        load_problem(str(path))

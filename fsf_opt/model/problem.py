@@ -25,7 +25,8 @@ A problem file has the sections (all documented in the README and in
     The thesis method: ``sensors``, ``orders``, ``retained_modes``, optional
     ``reduced_sensors`` (Eq 177-186 before the fractional transform).
 ``[realisation]``
-    ``band`` (rad/s) and ``sections`` (1 to 200) of the Oustaloup filters.
+    ``band`` (rad/s, or ``"auto"``: a decade below the first to a decade above the
+    highest FE mode) and ``sections`` (1 to 200) of the Oustaloup filters.
 ``[family]``
     ``parameter``, ``default``, ``min``, ``max`` (at most 1000) of a parametrised
     problem, selected as ``NAME:N``.
@@ -274,10 +275,12 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
     base = _baseline(ps.section(data, "baseline"), structure, n)
     rsec = ps.section(data, "realisation")
     band = rsec.get("band", [0.1, 100.0])
+    if band == "auto":  # a decade below the first to a decade above the highest FE mode
+        band = list(ps.covering_band(structure))
     if (not isinstance(band, list) or len(band) != 2
             or not all(isinstance(b, int | float) for b in band) or not 0 < band[0] < band[1]):
-        raise InputError(f"`realisation.band` must be [low, high] rad/s with 0 < low < high; "
-                         f"got {band!r}")
+        raise InputError(f"`realisation.band` must be [low, high] rad/s with 0 < low < high, "
+                         f"or \"auto\"; got {band!r}")
     return Problem(name=str(data.get("name", name)), title=str(data.get("title", name)),
                    structure=structure, n=n, Q=Q, R=R, X0_spec=x0, damping_ratio=zeta,
                    candidates=cand, orders=orders, budget=budget, baseline=base,

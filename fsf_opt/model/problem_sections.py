@@ -192,6 +192,19 @@ def retained_modes(value: Any, s: Structure) -> int:
     return value
 
 
+def covering_band(structure: Structure, decades: float = 1.0,
+                  field: str = "realisation.band") -> tuple[float, float]:
+    """``band = "auto"``: from ``decades`` below the first to ``decades`` above the highest
+    natural frequency with ``omega > 0`` (rigid-body modes left out), rad/s."""
+    omega = structure.natural_frequencies()
+    top = float(np.max(omega)) if omega.size else 0.0
+    pos = omega[omega > 1e-9 * top] if top > 0 else omega[:0]
+    if pos.size == 0:
+        raise InputError(f"`{field}` = auto: the structure has no mode with a positive "
+                         "frequency")
+    return float(pos.min() / 10.0 ** decades), float(pos.max() * 10.0 ** decades)
+
+
 def sections(value: Any) -> int:
     """``realisation.sections``: an integer in ``[1, MAX_SECTIONS]``."""
     if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= MAX_SECTIONS:

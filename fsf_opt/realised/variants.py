@@ -49,22 +49,18 @@ COVER_DECADES = 1.0
 
 
 def covering_band(problem: Problem, decades: float = COVER_DECADES) -> tuple[float, float]:
-    """``(w_1 / 10^decades, w_max * 10^decades)`` rad/s: a band that covers every FE mode.
+    """``(w_1 / 10^decades, w_max * 10^decades)`` rad/s: a band that covers every FE mode
+    (rigid-body modes left out; :func:`fsf_opt.model.problem_sections.covering_band`).
 
     Raises
     ------
     InputError
-        If the structure has no mode with a positive frequency.
+        If the structure has no mode with a positive frequency (the message names
+        ``--band``).
     """
-    from fsf_opt.model.normal_modes import modal_basis
+    from fsf_opt.model.problem_sections import covering_band as structure_band
 
-    _, omega = modal_basis(problem)
-    omega = np.asarray(omega, dtype=float)
-    pos = omega[np.isfinite(omega) & (omega > 1e-9 * max(float(np.max(omega)), 1e-300))]
-    if pos.size == 0:
-        raise InputError("`--band auto`: the structure has no mode with a positive frequency")
-    scale = 10.0 ** decades
-    return float(pos.min() / scale), float(pos.max() * scale)
+    return structure_band(problem.structure, decades, field="--band")
 
 
 def parse_band(text: str, problem: Problem | None = None,
@@ -164,8 +160,8 @@ def realisation_variants(problem: Problem, own: Problem) -> list[tuple[str, Prob
             ("wider band", with_realisation(own, wide, _sized(wide, density, own.sections)))]
     out: list[tuple[str, Problem]] = []
     for name, p in rows:
-        same = [i for i, (_, q) in enumerate(out)
-                if (tuple(q.band), q.sections) == (tuple(p.band), p.sections)]
+        same = [i for i, (_, q) in enumerate(out)   # equal up to eigensolver rounding
+                if q.sections == p.sections and np.allclose(q.band, p.band, rtol=1e-9, atol=0)]
         if same:
             out[same[0]] = (f"{out[same[0]][0]} = {name}", out[same[0]][1])
         else:
