@@ -50,7 +50,6 @@ import itertools
 import math
 import time
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
 from fractions import Fraction
 
 import numpy as np
@@ -58,51 +57,20 @@ import numpy as np
 from fsf_opt._errors import FsfError, InputError, SolverError
 from fsf_opt._validate import check_interval
 from fsf_opt.fractional.design import Design
-from fsf_opt.fractional.expanded import Channel
 from fsf_opt.model.orders import base_denominator, format_order, parse_order
-from fsf_opt.optimise.ideal_margin import STABILITY_FLOOR, IdealLoop, MarginConstraint
-from fsf_opt.optimise.selection import balanced_loop, blas_threads, group_channels, select_dofs
+from fsf_opt.optimise.ideal_margin import STABILITY_FLOOR, IdealLoop
+from fsf_opt.optimise.selection import blas_threads, select_dofs
+from fsf_opt.optimise.support import (
+    AUTO_IDEAL_MARGIN,
+    SupportDesign,
+    design_on_support,
+    polish_subsets,
+)
 
 __all__ = ["AUTO_IDEAL_MARGIN", "optimise_design"]
 
-#: Ideal-loop margin (rad) imposed automatically when an unconstrained solve leaves the
-#: ideal loop unstable and no ``min_ideal_margin`` was given (100x the eigen floor;
-#: the ABE full-state LQR loop has about 5e-6).
-AUTO_IDEAL_MARGIN = 1e-7
-
-POLISH_IPOPT = {"tol": 1e-8, "acceptable_tol": 1e-3, "acceptable_iter": 3,
-                "acceptable_obj_change_tol": 1e-9, "max_iter": 500}
-#: The constrained re-solve: the margin constraints make the objective change between
-#: iterations noisy at ~1e-7 relative, so stagnation is judged at 1e-6.
-CONSTRAINED_IPOPT = dict(POLISH_IPOPT, acceptable_obj_change_tol=1e-6, acceptable_iter=5)
-ENUMERATION_HOMOTOPY_STEPS = 4
 #: The continuation stops at ``budget + SHORTLIST_EXTRA`` DOFs.
 SHORTLIST_EXTRA = 2
-
-
-@dataclass(frozen=True, kw_only=True)
-class SupportDesign:
-    """The polished design on one set of DOFs (internal record)."""
-
-    dofs: tuple[str, ...]
-    channels: tuple[Channel, ...]
-    gain: np.ndarray
-    J: float
-    ratio: float
-    max_real_eig: float
-    ideal_margin: float
-    worst_modes: list
-    tightened: bool
-    target_margin: float | None
-    initialisation: str
-    stages: list = field(default_factory=list)
-
-    def summary(self) -> dict:
-        return {"dofs": list(self.dofs), "channels": [c.to_dict() for c in self.channels],
-                "gain": self.gain.tolist(), "J": self.J, "ratio": self.ratio,
-                "realised_max_real_eig": self.max_real_eig,
-                "ideal_margin_rad": self.ideal_margin,
-                "ideal_margin_tightened": self.tightened, "initialisation": self.initialisation}
 
 
 # --------------------------------------------------------------------------- validation
@@ -157,140 +125,6 @@ def _check_inputs(problem, budget, min_decay, min_ideal_margin, candidates, orde
     if progress is not None and not callable(progress):
         raise InputError(f"`progress` must be callable or None; got {progress!r}")
     return cands, ords, int(b), decay, margin
-
-
-# --------------------------------------------------------------------------- one support
-def _baseline_start(baseline, channels, mask) -> np.ndarray | None:
-    """The baseline gain on ``channels`` if its channels are a subset of them."""
-    if baseline is None:
-        return None
-    index = {c: j for j, c in enumerate(channels)}
-    if not all(c in index for c in baseline.channels):
-        return None
-    F0 = np.zeros(mask.shape)
-    for j, c in enumerate(baseline.channels):
-        F0[:, index[c]] = baseline.gain[:, j]
-    F0[~mask] = 0.0
-    return F0
-
-
-def _iteration_progress(say, label, J_lqr):
-    if say is None:
-        return None
-    last = [-1.0]
-
-    def report(it, J):
-        now = time.perf_counter()
-        if now - last[0] >= 1.0:
-            last[0] = now
-            say(f"nlp {label}: iteration {it}, J/J_lqr = {J / J_lqr:.8f}")
-    return report
-
-
-def design_on_support(problem, dofs: Sequence[str], orders: Sequence[Fraction], *,
-                      min_decay: float, min_ideal_margin: float | None, J_lqr: float,
-                      baseline=None, say=None, label: str = "polish",
-                      max_homotopy_steps: int = 40) -> SupportDesign:
-    """Polish on the channels of ``dofs`` with the ideal-loop check (module docstring,
-    stages 2-3).
-
-    Raises
-    ------
-    SolverError
-        IPOPT failure (status in the message, ``exc.result``), no stabilising gain, or
-        an ideal-loop margin that cannot be reached.
-    """
-    from fsf_opt.optimise.nlp import design_output_feedback
-
-    dofs = tuple(dofs)
-    channels = group_channels(dofs, orders)
-    loop = balanced_loop(problem, channels)
-    F0 = _baseline_start(baseline, channels, loop.mask)
-    stages: list = []
-    res = design_output_feedback(
-        loop.A, loop.B, loop.C, **loop.kwargs(), F0=F0, min_decay=min_decay,
-        solver_options=POLISH_IPOPT, progress=_iteration_progress(say, label, J_lqr),
-        raise_on_failure=False, max_homotopy_steps=max_homotopy_steps)
-    init = "baseline" if res.initialisation == "F0" else res.initialisation
-    stages.append(_stage(f"{label} on {', '.join(dofs)}", res, init))
-    where = f"{label} on {', '.join(dofs)} ({len(channels)} channels)"
-    if not res.success:
-        err = SolverError(f"nlp {where}: IPOPT {res.status}: {res.message}")
-        err.result = res  # type: ignore[attr-defined]
-        raise err
-    ideal = IdealLoop(problem, channels)
-    F = np.array(res.F)
-    margin = ideal.margin(F)
-    required = STABILITY_FLOOR if min_ideal_margin is None else min_ideal_margin
-    tightened = False
-    target = min_ideal_margin
-    if not margin > required:
-        target = AUTO_IDEAL_MARGIN if min_ideal_margin is None else max(min_ideal_margin,
-                                                                          STABILITY_FLOOR)
-        if say:
-            say(f"nlp {label}: ideal-loop margin {margin:.3e} rad below {required:.1e}; "
-                f"re-solving with the constraint margin >= {target:.1e} rad")
-        con = MarginConstraint(ideal, target)
-        res = design_output_feedback(
-            loop.A, loop.B, loop.C, **loop.kwargs(), F0=F, min_decay=min_decay,
-            constraint=con, solver_options=CONSTRAINED_IPOPT,
-            progress=_iteration_progress(say, label + " (ideal margin)", J_lqr),
-            raise_on_failure=False, max_homotopy_steps=max_homotopy_steps)
-        stages.append(_stage(f"{label} with ideal margin >= {target:.1e} rad", res, "polish"))
-        F = np.array(res.F)
-        margin = ideal.margin(F)
-        tightened = True
-        if not res.success or not margin >= target * (1 - 1e-3):
-            err = SolverError(
-                f"nlp {where}: cannot reach the ideal-loop margin {target:.3e} rad (IPOPT "
-                f"{res.status}, margin {margin:.3e} rad): {res.message}")
-            err.result = res  # type: ignore[attr-defined]
-            raise err
-    return SupportDesign(dofs=dofs, channels=channels, gain=F, J=float(res.J),
-                         ratio=float(res.J / J_lqr), max_real_eig=float(res.max_real_eig),
-                         ideal_margin=float(margin), worst_modes=ideal.worst_modes(F),
-                         tightened=tightened, target_margin=target, initialisation=init,
-                         stages=stages)
-
-
-def _stage(name: str, res, init: str) -> dict:
-    return {"stage": name, "status": res.status, "iterations": int(res.iterations),
-            "wall_s": float(res.wall_s), "J": float(res.J), "ratio": float(res.ratio),
-            "initialisation": init}
-
-
-# --------------------------------------------------------------------------- enumeration
-def _subset_task(task) -> dict:
-    """Polish one subset (a :func:`run_sweep` task; picklable)."""
-    problem, dofs, orders, decay, margin, J_lqr, baseline, label = task
-    t0 = time.perf_counter()
-    with blas_threads(1):
-        try:
-            d = design_on_support(problem, dofs, orders, min_decay=decay,
-                                  min_ideal_margin=margin, J_lqr=J_lqr, baseline=baseline,
-                                  label=label, max_homotopy_steps=ENUMERATION_HOMOTOPY_STEPS)
-        except FsfError as exc:
-            return {"dofs": list(dofs), "ratio": math.inf, "feasible": False,
-                    "error": str(exc)[:300], "wall_s": time.perf_counter() - t0}
-    return {"dofs": list(dofs), "ratio": d.ratio, "feasible": True,
-            "ideal_margin_rad": d.ideal_margin, "tightened": d.tightened,
-            "wall_s": time.perf_counter() - t0, "design": d}
-
-
-def polish_subsets(problem, subsets, orders, *, min_decay, min_ideal_margin, J_lqr,
-                   baseline=None, scheduler=None, say=None, label="validation"
-                   ) -> list[dict]:
-    """The polish on each subset of DOFs (via :func:`fsf_opt.optimise.sweep.run_sweep`); rows
-    ``{"dofs", "ratio", "feasible", ...}`` in the order of ``subsets``."""
-    from fsf_opt.optimise.sweep import run_sweep
-
-    tasks = [(problem, tuple(s), tuple(orders), min_decay, min_ideal_margin, J_lqr, baseline,
-              label) for s in subsets]
-    report = None
-    if say is not None:
-        def report(done, total):
-            say(f"nlp {label}: {done}/{total} subsets done")
-    return run_sweep(_subset_task, tasks, scheduler=scheduler, progress=report)
 
 
 # --------------------------------------------------------------------------- public API
@@ -354,46 +188,9 @@ def optimise_design(problem, *, budget: int | None = None, min_decay: float = 0.
         J_lqr = lqr_bound(problem)
         baseline, base_info = _baseline(problem)
         stages: list = []
-        if budget == len(cands):
-            shortlist = cands
-            sel_info = {"method": "none: the budget equals the number of candidates"}
-        elif len(cands) <= budget + SHORTLIST_EXTRA:
-            shortlist = cands
-            sel_info = {"method": f"polish of every {budget}-subset (the {len(cands)} "
-                                  "candidates already fit the short list)"}
-        else:
-            sel = select_dofs(problem, cands, ords, budget, min_decay=decay, stages=stages,
-                              say=say or (lambda _msg: None), shortlist_extra=SHORTLIST_EXTRA)
-            shortlist = tuple(d for d in cands if d in sel.dofs)
-            sel_info = {"method": "group-sparsity continuation (smoothed group lasso on the "
-                                  "scaled gain of all candidates, screening realisation, "
-                                  "pruning) to a short list, then the polish of every "
-                                  f"{budget}-subset of the short list",
-                        "levels": sel.levels, "iterations": sel.iterations,
-                        "wall_s": sel.wall_s}
-        sel_info["shortlist"] = list(shortlist)
-        if len(shortlist) == budget:
-            if say:
-                say(f"nlp polish: DOFs {', '.join(shortlist)}, orders "
-                    f"{', '.join(format_order(o) for o in ords)}")
-            main = design_on_support(problem, shortlist, ords, min_decay=decay,
-                                     min_ideal_margin=margin, J_lqr=J_lqr, baseline=baseline,
-                                     say=say)
-        else:
-            t1 = time.perf_counter()
-            subsets = list(itertools.combinations(shortlist, budget))
-            rows = polish_subsets(problem, subsets, ords, min_decay=decay,
-                                  min_ideal_margin=margin, J_lqr=J_lqr, baseline=baseline,
-                                  scheduler=scheduler, say=say, label="polish")
-            feasible = [r for r in rows if r["feasible"]]
-            sel_info["shortlist_polish"] = [_row(r) for r in rows]
-            sel_info["shortlist_wall_s"] = time.perf_counter() - t1
-            if not feasible:
-                raise SolverError(
-                    f"nlp polish: no {budget}-subset of the short list "
-                    f"{', '.join(shortlist)} gives a stable design; first error: "
-                    f"{rows[0].get('error', '?')}")
-            main = min(feasible, key=lambda r: r["ratio"])["design"]
+        shortlist, sel_info = _shortlist(problem, cands, ords, budget, decay, stages, say)
+        main = _polish_shortlist(problem, shortlist, ords, budget, decay, margin, J_lqr,
+                                 baseline, scheduler, say, sel_info)
         dofs = main.dofs
         stages.extend(main.stages)
         integer = _integer_only(problem, dofs, ords, decay, margin, J_lqr, baseline, say)
@@ -406,26 +203,8 @@ def optimise_design(problem, *, budget: int | None = None, min_decay: float = 0.
                                   baseline=baseline, scheduler=scheduler, say=say)
             validation = _validation_summary(rows, main, time.perf_counter() - t1)
     wall = time.perf_counter() - t0
-    info = {
-        "chosen_dofs": list(dofs),
-        "candidates": list(cands),
-        "orders": [format_order(o) for o in ords],
-        "budget": budget,
-        "selection": sel_info,
-        "stages": stages,
-        "J": main.J, "J_lqr": J_lqr, "ratio": main.ratio,
-        "initialisation": main.initialisation,
-        "realised_loop": {"max_real_eig": main.max_real_eig, "band": list(problem.band),
-                          "sections": problem.sections},
-        "ideal_loop": {"margin_rad": main.ideal_margin,
-                       "required_rad": STABILITY_FLOOR if margin is None else margin,
-                       "tightened": main.tightened,
-                       "target_rad": main.target_margin if main.tightened else None,
-                       "worst_modes": main.worst_modes},
-        "integer_only": integer,
-        "baseline": base_info,
-        "min_decay": decay,
-    }
+    info = _design_info(problem, main, cands, ords, budget, sel_info, stages, J_lqr, margin,
+                        integer, base_info, decay)
     if validation is not None:
         info["validation"] = validation
     final = [s for s in stages if s["stage"].startswith("polish")][-1]
@@ -483,3 +262,73 @@ def _validation_summary(rows: list[dict], main: SupportDesign, wall: float) -> d
         out["gap"] = main.ratio / best["ratio"] - 1.0
         out["selected_is_best"] = sorted(best["dofs"]) == sorted(main.dofs)
     return out
+
+def _shortlist(problem, cands, ords, budget, decay, stages, say) -> tuple[tuple, dict]:
+    """The short list of DOFs to polish and how it was chosen (stage 1)."""
+    if budget == len(cands):
+        return cands, {"method": "none: the budget equals the number of candidates",
+                       "shortlist": list(cands)}
+    if len(cands) <= budget + SHORTLIST_EXTRA:
+        return cands, {"method": f"polish of every {budget}-subset (the {len(cands)} "
+                                 "candidates already fit the short list)",
+                       "shortlist": list(cands)}
+    sel = select_dofs(problem, cands, ords, budget, min_decay=decay, stages=stages,
+                      say=say or (lambda _msg: None), shortlist_extra=SHORTLIST_EXTRA)
+    shortlist = tuple(d for d in cands if d in sel.dofs)
+    return shortlist, {"method": "group-sparsity continuation (smoothed group lasso on the "
+                                 "scaled gain of all candidates, screening realisation, "
+                                 "pruning) to a short list, then the polish of every "
+                                 f"{budget}-subset of the short list",
+                       "levels": sel.levels, "iterations": sel.iterations,
+                       "wall_s": sel.wall_s, "shortlist": list(shortlist)}
+
+
+def _polish_shortlist(problem, shortlist, ords, budget, decay, margin, J_lqr, baseline,
+                      scheduler, say, sel_info: dict) -> SupportDesign:
+    """The best polished design over the ``budget``-subsets of the short list (stages
+    2-3); the per-subset rows go into ``sel_info``."""
+    if len(shortlist) == budget:
+        if say:
+            say(f"nlp polish: DOFs {', '.join(shortlist)}, orders "
+                f"{', '.join(format_order(o) for o in ords)}")
+        return design_on_support(problem, shortlist, ords, min_decay=decay,
+                                 min_ideal_margin=margin, J_lqr=J_lqr, baseline=baseline,
+                                 say=say)
+    t1 = time.perf_counter()
+    subsets = list(itertools.combinations(shortlist, budget))
+    rows = polish_subsets(problem, subsets, ords, min_decay=decay, min_ideal_margin=margin,
+                          J_lqr=J_lqr, baseline=baseline, scheduler=scheduler, say=say,
+                          label="polish")
+    feasible = [r for r in rows if r["feasible"]]
+    sel_info["shortlist_polish"] = [_row(r) for r in rows]
+    sel_info["shortlist_wall_s"] = time.perf_counter() - t1
+    if not feasible:
+        raise SolverError(
+            f"nlp polish: no {budget}-subset of the short list {', '.join(shortlist)} "
+            f"gives a stable design; first error: {rows[0].get('error', '?')}")
+    return min(feasible, key=lambda r: r["ratio"])["design"]
+
+
+def _design_info(problem, main, cands, ords, budget, sel_info, stages, J_lqr, margin,
+                 integer, base_info, decay) -> dict:
+    """``Design.info`` of an NLP design."""
+    return {
+        "chosen_dofs": list(main.dofs),
+        "candidates": list(cands),
+        "orders": [format_order(o) for o in ords],
+        "budget": budget,
+        "selection": sel_info,
+        "stages": stages,
+        "J": main.J, "J_lqr": J_lqr, "ratio": main.ratio,
+        "initialisation": main.initialisation,
+        "realised_loop": {"max_real_eig": main.max_real_eig, "band": list(problem.band),
+                          "sections": problem.sections},
+        "ideal_loop": {"margin_rad": main.ideal_margin,
+                       "required_rad": STABILITY_FLOOR if margin is None else margin,
+                       "tightened": main.tightened,
+                       "target_rad": main.target_margin if main.tightened else None,
+                       "worst_modes": main.worst_modes},
+        "integer_only": integer,
+        "baseline": base_info,
+        "min_decay": decay,
+    }

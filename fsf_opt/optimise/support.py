@@ -1,0 +1,194 @@
+"""The polish on one set of sensor DOFs (stages 2-3 of :mod:`fsf_opt.optimise.design_search`).
+
+:func:`design_on_support` runs the unpenalised output-feedback NLP on the channels of the
+chosen DOFs, checks the ideal fractional loop after every solve and, if its angular margin
+is too small, re-solves with the margin constraint (:mod:`fsf_opt.optimise.ideal_margin`);
+:func:`polish_subsets` does so for many subsets through
+:func:`fsf_opt.optimise.sweep.run_sweep`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from fractions import Fraction
+
+import numpy as np
+
+from fsf_opt._errors import FsfError, SolverError
+from fsf_opt.fractional.expanded import Channel
+from fsf_opt.optimise.ideal_margin import STABILITY_FLOOR, IdealLoop, MarginConstraint
+from fsf_opt.optimise.selection import balanced_loop, blas_threads, group_channels
+
+__all__ = ["AUTO_IDEAL_MARGIN", "SupportDesign", "design_on_support", "polish_subsets"]
+
+#: Ideal-loop margin (rad) imposed automatically when an unconstrained solve leaves the
+#: ideal loop unstable and no ``min_ideal_margin`` was given (100x the eigen floor;
+#: the ABE full-state LQR loop has about 5e-6).
+AUTO_IDEAL_MARGIN = 1e-7
+
+POLISH_IPOPT = {"tol": 1e-8, "acceptable_tol": 1e-3, "acceptable_iter": 3,
+                "acceptable_obj_change_tol": 1e-9, "max_iter": 500}
+#: The constrained re-solve: the margin constraints make the objective change between
+#: iterations noisy at ~1e-7 relative, so stagnation is judged at 1e-6.
+CONSTRAINED_IPOPT = dict(POLISH_IPOPT, acceptable_obj_change_tol=1e-6, acceptable_iter=5)
+ENUMERATION_HOMOTOPY_STEPS = 4
+
+
+@dataclass(frozen=True, kw_only=True)
+class SupportDesign:
+    """The polished design on one set of DOFs (internal record)."""
+
+    dofs: tuple[str, ...]
+    channels: tuple[Channel, ...]
+    gain: np.ndarray
+    J: float
+    ratio: float
+    max_real_eig: float
+    ideal_margin: float
+    worst_modes: list
+    tightened: bool
+    target_margin: float | None
+    initialisation: str
+    stages: list = field(default_factory=list)
+
+    def summary(self) -> dict:
+        return {"dofs": list(self.dofs), "channels": [c.to_dict() for c in self.channels],
+                "gain": self.gain.tolist(), "J": self.J, "ratio": self.ratio,
+                "realised_max_real_eig": self.max_real_eig,
+                "ideal_margin_rad": self.ideal_margin,
+                "ideal_margin_tightened": self.tightened, "initialisation": self.initialisation}
+
+
+def _baseline_start(baseline, channels, mask) -> np.ndarray | None:
+    """The baseline gain on ``channels`` if its channels are a subset of them."""
+    if baseline is None:
+        return None
+    index = {c: j for j, c in enumerate(channels)}
+    if not all(c in index for c in baseline.channels):
+        return None
+    F0 = np.zeros(mask.shape)
+    for j, c in enumerate(baseline.channels):
+        F0[:, index[c]] = baseline.gain[:, j]
+    F0[~mask] = 0.0
+    return F0
+
+
+def _iteration_progress(say, label, J_lqr):
+    if say is None:
+        return None
+    last = [-1.0]
+
+    def report(it, J):
+        now = time.perf_counter()
+        if now - last[0] >= 1.0:
+            last[0] = now
+            say(f"nlp {label}: iteration {it}, J/J_lqr = {J / J_lqr:.8f}")
+    return report
+
+
+def design_on_support(problem, dofs: Sequence[str], orders: Sequence[Fraction], *,
+                      min_decay: float, min_ideal_margin: float | None, J_lqr: float,
+                      baseline=None, say=None, label: str = "polish",
+                      max_homotopy_steps: int = 40) -> SupportDesign:
+    """Polish on the channels of ``dofs`` with the ideal-loop check (module docstring,
+    stages 2-3).
+
+    Raises
+    ------
+    SolverError
+        IPOPT failure (status in the message, ``exc.result``), no stabilising gain, or
+        an ideal-loop margin that cannot be reached.
+    """
+    from fsf_opt.optimise.nlp import design_output_feedback
+
+    dofs = tuple(dofs)
+    channels = group_channels(dofs, orders)
+    loop = balanced_loop(problem, channels)
+    F0 = _baseline_start(baseline, channels, loop.mask)
+    stages: list = []
+    res = design_output_feedback(
+        loop.A, loop.B, loop.C, **loop.kwargs(), F0=F0, min_decay=min_decay,
+        solver_options=POLISH_IPOPT, progress=_iteration_progress(say, label, J_lqr),
+        raise_on_failure=False, max_homotopy_steps=max_homotopy_steps)
+    init = "baseline" if res.initialisation == "F0" else res.initialisation
+    stages.append(_stage(f"{label} on {', '.join(dofs)}", res, init))
+    where = f"{label} on {', '.join(dofs)} ({len(channels)} channels)"
+    if not res.success:
+        err = SolverError(f"nlp {where}: IPOPT {res.status}: {res.message}")
+        err.result = res  # type: ignore[attr-defined]
+        raise err
+    ideal = IdealLoop(problem, channels)
+    F = np.array(res.F)
+    margin = ideal.margin(F)
+    required = STABILITY_FLOOR if min_ideal_margin is None else min_ideal_margin
+    tightened = False
+    target = min_ideal_margin
+    if not margin > required:
+        target = AUTO_IDEAL_MARGIN if min_ideal_margin is None else max(min_ideal_margin,
+                                                                          STABILITY_FLOOR)
+        if say:
+            say(f"nlp {label}: ideal-loop margin {margin:.3e} rad below {required:.1e}; "
+                f"re-solving with the constraint margin >= {target:.1e} rad")
+        con = MarginConstraint(ideal, target)
+        res = design_output_feedback(
+            loop.A, loop.B, loop.C, **loop.kwargs(), F0=F, min_decay=min_decay,
+            constraint=con, solver_options=CONSTRAINED_IPOPT,
+            progress=_iteration_progress(say, label + " (ideal margin)", J_lqr),
+            raise_on_failure=False, max_homotopy_steps=max_homotopy_steps)
+        stages.append(_stage(f"{label} with ideal margin >= {target:.1e} rad", res, "polish"))
+        F = np.array(res.F)
+        margin = ideal.margin(F)
+        tightened = True
+        if not res.success or not margin >= target * (1 - 1e-3):
+            err = SolverError(
+                f"nlp {where}: cannot reach the ideal-loop margin {target:.3e} rad (IPOPT "
+                f"{res.status}, margin {margin:.3e} rad): {res.message}")
+            err.result = res  # type: ignore[attr-defined]
+            raise err
+    return SupportDesign(dofs=dofs, channels=channels, gain=F, J=float(res.J),
+                         ratio=float(res.J / J_lqr), max_real_eig=float(res.max_real_eig),
+                         ideal_margin=float(margin), worst_modes=ideal.worst_modes(F),
+                         tightened=tightened, target_margin=target, initialisation=init,
+                         stages=stages)
+
+
+def _stage(name: str, res, init: str) -> dict:
+    return {"stage": name, "status": res.status, "iterations": int(res.iterations),
+            "wall_s": float(res.wall_s), "J": float(res.J), "ratio": float(res.ratio),
+            "initialisation": init}
+
+
+def _subset_task(task) -> dict:
+    """Polish one subset (a :func:`run_sweep` task; picklable)."""
+    problem, dofs, orders, decay, margin, J_lqr, baseline, label = task
+    t0 = time.perf_counter()
+    with blas_threads(1):
+        try:
+            d = design_on_support(problem, dofs, orders, min_decay=decay,
+                                  min_ideal_margin=margin, J_lqr=J_lqr, baseline=baseline,
+                                  label=label, max_homotopy_steps=ENUMERATION_HOMOTOPY_STEPS)
+        except FsfError as exc:
+            return {"dofs": list(dofs), "ratio": math.inf, "feasible": False,
+                    "error": str(exc)[:300], "wall_s": time.perf_counter() - t0}
+    return {"dofs": list(dofs), "ratio": d.ratio, "feasible": True,
+            "ideal_margin_rad": d.ideal_margin, "tightened": d.tightened,
+            "wall_s": time.perf_counter() - t0, "design": d}
+
+
+def polish_subsets(problem, subsets, orders, *, min_decay, min_ideal_margin, J_lqr,
+                   baseline=None, scheduler=None, say=None, label="validation"
+                   ) -> list[dict]:
+    """The polish on each subset of DOFs (via :func:`fsf_opt.optimise.sweep.run_sweep`); rows
+    ``{"dofs", "ratio", "feasible", ...}`` in the order of ``subsets``."""
+    from fsf_opt.optimise.sweep import run_sweep
+
+    tasks = [(problem, tuple(s), tuple(orders), min_decay, min_ideal_margin, J_lqr, baseline,
+              label) for s in subsets]
+    report = None
+    if say is not None:
+        def report(done, total):
+            say(f"nlp {label}: {done}/{total} subsets done")
+    return run_sweep(_subset_task, tasks, scheduler=scheduler, progress=report)
