@@ -194,7 +194,6 @@ def select_dofs(problem, candidates: Sequence[str], orders: Sequence, budget: in
         support down to ``budget`` groups.
     """
     from fsf_opt.optimise.nlp import design_output_feedback
-    from fsf_opt.realised.performance import _evaluate
 
     t0 = time.perf_counter()
     k = len(orders)
@@ -244,20 +243,8 @@ def select_dofs(problem, candidates: Sequence[str], orders: Sequence, budget: in
         forced = False
         if not drop and stall + 1 >= STALL_LEVELS:
             drop, forced = order[:1], True
-        drop = drop[:len(active) - goal]
-        pruned = []
-        while drop:
-            keep = [i for i in range(len(active)) if i not in drop]
-            cols = np.concatenate([groups[i] for i in keep])
-            new_active = [active[i] for i in keep]
-            new_loop = balanced_loop(screen, group_channels(new_active, orders))
-            ev = _evaluate(new_loop.A, new_loop.B, new_loop.C, F[:, cols], new_loop.Q,
-                           new_loop.R, new_loop.X0, gradient=False, decay=min_decay)
-            if ev.stable:
-                pruned = [active[i] for i in drop]
-                active, loop, F = new_active, new_loop, F[:, cols]
-                break
-            drop = drop[:-1]  # keep the strongest of the groups to drop, try again
+        pruned, active, loop, F = _prune(drop[:len(active) - goal], active, groups, loop, F,
+                                         screen, orders, min_decay)
         entry["pruned"] = pruned
         if forced and pruned:
             entry["note"] = "no group below the threshold for several levels: weakest dropped"
@@ -272,6 +259,25 @@ def select_dofs(problem, candidates: Sequence[str], orders: Sequence, budget: in
     raise SolverError(f"channel selection: {len(active)} DOFs still active after "
                       f"{MAX_LEVELS} continuation levels (short list {goal}); last lambda "
                       f"{weight / LAMBDA_GROWTH:.3g}")
+
+
+def _prune(drop, active, groups, loop, F, screen, orders, min_decay):
+    """Drop the groups ``drop`` (weakest first) if the gain on the rest still stabilises
+    the screening loop; otherwise keep the strongest of them and try again.  Returns
+    ``(pruned DOFs, active, loop, F)``."""
+    from fsf_opt.realised.performance import _evaluate
+
+    while drop:
+        keep = [i for i in range(len(active)) if i not in drop]
+        cols = np.concatenate([groups[i] for i in keep])
+        new_active = [active[i] for i in keep]
+        new_loop = balanced_loop(screen, group_channels(new_active, orders))
+        ev = _evaluate(new_loop.A, new_loop.B, new_loop.C, F[:, cols], new_loop.Q,
+                       new_loop.R, new_loop.X0, gradient=False, decay=min_decay)
+        if ev.stable:
+            return [active[i] for i in drop], new_active, new_loop, F[:, cols]
+        drop = drop[:-1]
+    return [], active, loop, F
 
 
 def _stage(name: str, res) -> dict:
