@@ -69,7 +69,10 @@ def run_design(args: argparse.Namespace) -> int:
         print(f"  J = {obj['J']:.6g}, J_lqr = {obj['J_lqr']:.6g}, J/J_lqr = {obj['ratio']:.6g}"
               + ("" if obj.get("stable", True) else "  (realised loop UNSTABLE: J = inf)"))
     for name, v in design.info["verification"].items():
-        print(f"  {name} loop: {v['verdict']} (margin {v['margin_rad']:.3g} rad, {v['method']})")
+        below = (f"; {v['below_floor']} pole(s) below the damping floor, least damping "
+                 f"{v['least_damping']:.2g}") if v.get("below_floor") else ""
+        print(f"  {name} loop: {v['verdict']} (margin {v['margin_rad']:.3g} rad, "
+              f"{v['method']}{below})")
     io = design.info.get("integer_only")
     if isinstance(io, dict) and io.get("feasible") and obj:  # orders 0, 1 on the same sensors
         print(f"  integer channels only (orders 0, 1): J = {io['J']:.6g}, "
@@ -92,6 +95,13 @@ def verification_summary(problem: Problem, design: Design) -> dict:
     from verification.design import certify_design
 
     cert = certify_design(problem, design, loop="both")
-    return {name: {"verdict": c.verdict, "margin_rad": c.margin_rad, "method": c.method,
-                   "unstable_modes": len(cert.unstable_modes.get(name, []))}
-            for name, c in cert.loops.items()}
+    damping = cert.damping or {"loops": {}}
+    out = {}
+    for name, c in cert.loops.items():
+        d = damping["loops"].get(name, {})
+        verdict = "marginal" if c.verdict == "certified" and d.get("marginal") else c.verdict
+        out[name] = {"verdict": verdict, "margin_rad": c.margin_rad, "method": c.method,
+                     "unstable_modes": len(cert.unstable_modes.get(name, [])),
+                     "least_damping": d.get("least_damping"),
+                     "below_floor": len(d.get("marginal", []))}
+    return out
