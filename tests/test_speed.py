@@ -109,3 +109,27 @@ def test_large_model_care_agrees_with_scipy(name, monkeypatch):
     X0 = pl.covariance(initial_covariance(p))
     assert abs(np.sum(S * X0) - np.sum(ref * X0)) <= 1e-10 * np.sum(ref * X0)
     assert lqr_mod.care_residual(pl.A, pl.B, Q, R, S) <= 1e-12
+
+
+def test_shortlist_repolishes_only_a_leading_subset_stopped_by_the_limit(monkeypatch):
+    import fsf_opt.optimise.design_search as ds
+    from fsf_opt.optimise import _shortlist
+
+    calls = []
+
+    def fake(problem, subsets, orders, *, max_iter, **kw):
+        calls.append((list(subsets), max_iter))
+        table = {"ab": (True, 1.05, None), "ac": (False, None, 1.01),
+                 "bc": (False, None, 1.20)}
+        if max_iter is None:
+            return [{"dofs": s, "ratio": 1.02, "feasible": True} for s in subsets]
+        return [{"dofs": s, "ratio": r if ok else float("inf"), "feasible": ok,
+                 "status": "Solve_Succeeded" if ok else "Maximum_Iterations_Exceeded",
+                 "best_ratio": b if b is not None else r, "wall_s": 1.0}
+                for s in subsets for ok, r, b in [table[s]]]
+
+    monkeypatch.setattr(ds, "polish_subsets", fake)
+    rows = _shortlist.polish_shortlist(None, ["ab", "ac", "bc"], (), J_lqr=1.0)
+    assert calls == [(["ab", "ac", "bc"], _shortlist.FIRST_MAX_ITER), (["ac"], None)]
+    assert [r["ratio"] for r in rows] == [1.05, 1.02, float("inf")]
+    assert rows[1]["first_pass"]["best_ratio"] == 1.01

@@ -12,8 +12,9 @@ Stages
    (:mod:`fsf_opt.optimise.selection`): a smoothed group lasso on the scaled gain whose
    weight grows, pruning groups as they vanish, until a short list of
    ``budget + SHORTLIST_EXTRA`` DOFs remains; then stages 2-3 run on every
-   ``budget``-subset of the short list (through ``run_sweep``) and the best
-   stable design wins.  With at most ``budget + SHORTLIST_EXTRA`` candidates (the
+   ``budget``-subset of the short list (through ``run_sweep``; a first pass with
+   an iteration limit, :mod:`fsf_opt.optimise._shortlist`) and the best stable
+   design wins.  With at most ``budget + SHORTLIST_EXTRA`` candidates (the
    2-DOF problems) the continuation is skipped and that comparison is exhaustive.
 2. **Polish**: the unpenalised NLP (:func:`fsf_opt.optimise.nlp.design_output_feedback`,
    on the balanced realised loop) on the channels of the chosen DOFs, started
@@ -194,7 +195,8 @@ def _iteration_progress(say, label, J_lqr):
 def design_on_support(problem, dofs: Sequence[str], orders: Sequence[Fraction], *,
                       min_decay: float, min_ideal_margin: float | None, J_lqr: float,
                       baseline=None, say=None, label: str = "polish",
-                      max_homotopy_steps: int = 40) -> SupportDesign:
+                      max_homotopy_steps: int = 40, max_iter: int | None = None
+                      ) -> SupportDesign:
     """Polish on the channels of ``dofs`` with the ideal-loop check (module docstring,
     stages 2-3).
 
@@ -213,7 +215,8 @@ def design_on_support(problem, dofs: Sequence[str], orders: Sequence[Fraction], 
     stages: list = []
     res = design_output_feedback(
         loop.A, loop.B, loop.C, **loop.kwargs(), F0=F0, min_decay=min_decay,
-        solver_options=POLISH_IPOPT, progress=_iteration_progress(say, label, J_lqr),
+        solver_options=POLISH_IPOPT if max_iter is None else dict(POLISH_IPOPT, max_iter=max_iter),
+        progress=_iteration_progress(say, label, J_lqr),
         raise_on_failure=False, max_homotopy_steps=max_homotopy_steps)
     init = "baseline" if res.initialisation == "F0" else res.initialisation
     stages.append(_stage(f"{label} on {', '.join(dofs)}", res, init))
@@ -266,30 +269,34 @@ def _stage(name: str, res, init: str) -> dict:
 # --------------------------------------------------------------------------- enumeration
 def _subset_task(task) -> dict:
     """Polish one subset (a :func:`run_sweep` task; picklable)."""
-    problem, dofs, orders, decay, margin, J_lqr, baseline, label = task
+    problem, dofs, orders, decay, margin, J_lqr, baseline, label, max_iter = task
     t0 = time.perf_counter()
     with blas_threads(1):
         try:
             d = design_on_support(problem, dofs, orders, min_decay=decay,
                                   min_ideal_margin=margin, J_lqr=J_lqr, baseline=baseline,
-                                  label=label, max_homotopy_steps=ENUMERATION_HOMOTOPY_STEPS)
+                                  label=label, max_homotopy_steps=ENUMERATION_HOMOTOPY_STEPS,
+                                  max_iter=max_iter)
         except FsfError as exc:
+            res = getattr(exc, "result", None)
             return {"dofs": list(dofs), "ratio": math.inf, "feasible": False,
-                    "error": str(exc)[:300], "wall_s": time.perf_counter() - t0}
+                    "error": str(exc)[:300], "wall_s": time.perf_counter() - t0,
+                    "status": getattr(res, "status", "error"),
+                    "best_ratio": float(getattr(res, "ratio", math.inf))}
     return {"dofs": list(dofs), "ratio": d.ratio, "feasible": True,
             "ideal_margin_rad": d.ideal_margin, "tightened": d.tightened,
             "wall_s": time.perf_counter() - t0, "design": d}
 
 
 def polish_subsets(problem, subsets, orders, *, min_decay, min_ideal_margin, J_lqr,
-                   baseline=None, scheduler=None, say=None, label="validation"
-                   ) -> list[dict]:
+                   baseline=None, scheduler=None, say=None, label="validation",
+                   max_iter=None) -> list[dict]:
     """The polish on each subset of DOFs (via :func:`fsf_opt.optimise.sweep.run_sweep`); rows
     ``{"dofs", "ratio", "feasible", ...}`` in the order of ``subsets``."""
     from fsf_opt.optimise.sweep import run_sweep
 
     tasks = [(problem, tuple(s), tuple(orders), min_decay, min_ideal_margin, J_lqr, baseline,
-              label) for s in subsets]
+              label, max_iter) for s in subsets]
     report = None
     if say is not None:
         def report(done, total):
@@ -348,6 +355,7 @@ def optimise_design(problem, *, budget: int | None = None, min_decay: float = 0.
         IPOPT failure (its status in the message), no stabilising gain, or an
         ideal-loop margin that the NLP cannot reach.
     """
+    from fsf_opt.optimise._shortlist import polish_shortlist
     from fsf_opt.realised.evaluate import lqr_bound
 
     t0 = time.perf_counter()
@@ -386,9 +394,9 @@ def optimise_design(problem, *, budget: int | None = None, min_decay: float = 0.
         else:
             t1 = time.perf_counter()
             subsets = list(itertools.combinations(shortlist, budget))
-            rows = polish_subsets(problem, subsets, ords, min_decay=decay,
-                                  min_ideal_margin=margin, J_lqr=J_lqr, baseline=baseline,
-                                  scheduler=scheduler, say=say, label="polish")
+            rows = polish_shortlist(problem, subsets, ords, min_decay=decay,
+                                    min_ideal_margin=margin, J_lqr=J_lqr, baseline=baseline,
+                                    scheduler=scheduler, say=say, label="polish")
             feasible = [r for r in rows if r["feasible"]]
             sel_info["shortlist_polish"] = [_row(r) for r in rows]
             sel_info["shortlist_wall_s"] = time.perf_counter() - t1
