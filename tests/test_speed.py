@@ -133,3 +133,17 @@ def test_shortlist_repolishes_only_a_leading_subset_stopped_by_the_limit(monkeyp
     assert calls == [(["ab", "ac", "bc"], _shortlist.FIRST_MAX_ITER), (["ac"], None)]
     assert [r["ratio"] for r in rows] == [1.05, 1.02, float("inf")]
     assert rows[1]["first_pass"]["best_ratio"] == 1.01
+
+
+def test_screening_truncation_keeps_the_low_modes_and_their_lqr():
+    p = load_problem("cantilever_beam:8")
+    chans = group_channels(("y3", "y9"), p.orders)
+    full = balanced_loop(p, chans)
+    cut = balanced_loop(p, chans, max_frequency=1e4)
+    n_high = int(np.sum(p.structure.natural_frequencies() > 1e4))
+    assert n_high > 0 and cut.A.shape[0] == full.A.shape[0] - 2 * n_high
+    ref = lqr_cost(cut.A, cut.B, cut.Q, cut.R, cut.X0)
+    assert abs(cut.lqr.J - ref.J) <= 1e-10 * ref.J
+    assert np.linalg.norm(cut.lqr.K - ref.K) <= 1e-8 * np.linalg.norm(ref.K)
+    same = balanced_loop(p, chans, max_frequency=1e12)  # nothing above: the full loop
+    assert np.array_equal(same.A, full.A)

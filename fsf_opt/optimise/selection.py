@@ -16,7 +16,9 @@ loop; the model therefore shrinks as ``lambda`` grows.  If no group falls below
 the threshold for ``STALL_LEVELS`` levels the weakest one is dropped (the
 group-lasso ranking decides).  The continuation runs on a *screening* realisation
 (same band, ``SCREEN_SECTIONS`` Oustaloup sections: 110 instead of 374 states on
-the ABE beam) and stops at a short list of ``budget + 2`` groups;
+the ABE beam; plant modes above ``SCREEN_MODE_CUTOFF`` times the band's upper edge
+truncated, none on the ABE beam, 71 of 102 on ``cantilever_beam:50``: 368 instead
+of 510 states) and stops at a short list of ``budget + 2`` groups;
 :mod:`fsf_opt.optimise.design_search` then polishes (unpenalised NLP on the problem's own
 realisation, ideal-loop check included) every ``budget``-subset of the short list
 and keeps the best.  Far along the path (large ``lambda``, ``J`` several times
@@ -62,6 +64,9 @@ LAMBDA0, LAMBDA_GROWTH, MAX_LEVELS = 1e-3, 2.5, 14
 
 #: Oustaloup sections of the screening realisation used by the continuation (same band).
 SCREEN_SECTIONS = 3
+#: Screening truncation: plant modes above this multiple of the band's upper edge are
+#: left out of the screening model (module docstring).
+SCREEN_MODE_CUTOFF = 10.0
 #: Levels without a pruned group after which the weakest group is dropped.
 STALL_LEVELS = 2
 
@@ -105,24 +110,73 @@ class BalancedLoop:
         return {"Q": self.Q, "R": self.R, "X0": self.X0, "mask": self.mask, "lqr": self.lqr}
 
 
-def balanced_loop(problem, channels: Sequence[Channel]) -> BalancedLoop:
+def balanced_loop(problem, channels: Sequence[Channel], *,
+                  max_frequency: float | None = None) -> BalancedLoop:
     """:func:`fsf_opt.realised.evaluate.realised_loop`, balanced, with the mask of usable
     actuators (a column of ``B`` that is identically zero gets a zero gain row), and the
-    loop's LQR solution from the problem's cached one (no CARE per loop)."""
+    loop's LQR solution from the problem's cached one (no CARE per loop).
+
+    With ``max_frequency`` the plant modes above it are truncated (their two modal
+    states removed, a Galerkin projection; screening only, module docstring) and the
+    LQR solution is that of the truncated plant (cached as well).
+    """
     from fsf_opt.realised.evaluate import loop_lqr, lqr_plant, realised_loop
 
     loop = realised_loop(problem, tuple(channels))
-    _, (sc, _) = sla.matrix_balance(loop.A, permute=False, separate=True)
-    A = loop.A * sc[None, :] / sc[:, None]
-    B = loop.B / sc[:, None]
-    C = loop.C * sc[None, :]
-    Q = loop.Q * sc[:, None] * sc[None, :]
-    X0 = loop.X0 / sc[:, None] / sc[None, :]
-    used = np.any(loop.B != 0, axis=0)
+    A, B, C, Q, X0 = loop.A, loop.B, loop.C, loop.Q, loop.X0
+    keep = _kept_states(loop.plant, A.shape[0], max_frequency)
+    if keep is not None:
+        ix = np.ix_(keep, keep)
+        A, B, C, Q, X0 = A[ix], B[keep], C[:, keep], Q[ix], X0[ix]
+    _, (sc, _) = sla.matrix_balance(A, permute=False, separate=True)
+    A = A * sc[None, :] / sc[:, None]
+    B = B / sc[:, None]
+    C = C * sc[None, :]
+    Q = Q * sc[:, None] * sc[None, :]
+    X0 = X0 / sc[:, None] / sc[None, :]
+    used = np.any(B != 0, axis=0)
     mask = np.repeat(used[:, None], len(channels), axis=1)
-    lqr = loop_lqr(lqr_plant(problem), A.shape[0], sc)
+    plant_lqr = lqr_plant(problem) if keep is None else _truncated_lqr(problem, loop, keep)
+    lqr = loop_lqr(plant_lqr, A.shape[0], sc)
     return BalancedLoop(channels=tuple(channels), A=A, B=B, C=C, Q=Q, R=np.array(loop.R),
                         X0=X0, mask=mask, lqr=lqr)
+
+
+def _kept_states(plant, n: int, max_frequency: float | None) -> np.ndarray | None:
+    """Loop states kept by the modal truncation, or ``None`` when nothing is cut."""
+    if max_frequency is None:
+        return None
+    N = plant.N
+    high = np.flatnonzero(np.diag(plant.A[:N, N:2 * N]) > max_frequency)
+    if high.size == 0:
+        return None
+    keep = np.ones(n, dtype=bool)
+    keep[high] = keep[N + high] = False
+    return np.flatnonzero(keep)
+
+
+_TRUNCATED_LQR: dict = {}
+
+
+def _truncated_lqr(problem, loop, keep: np.ndarray):
+    """LQR of the truncated plant (cached per problem object and cut)."""
+    from fsf_opt.realised.performance import lqr_cost
+    from fsf_opt.thesis.lqr import newton_start
+
+    n_p = loop.plant.n
+    kp = keep[keep < n_p]
+    key = (id(problem), kp.tobytes())
+    hit = _TRUNCATED_LQR.get(key)
+    if hit is not None and hit[0] is problem:
+        return hit[1]
+    ix = np.ix_(kp, kp)
+    A, B = loop.A[ix], loop.B[kp]
+    n_modes = int(np.sum(kp < loop.plant.N))
+    cost = lqr_cost(A, B, loop.Q[ix], loop.R, loop.X0[ix], G0=newton_start(A, B, n_modes))
+    if len(_TRUNCATED_LQR) >= 8:
+        _TRUNCATED_LQR.clear()
+    _TRUNCATED_LQR[key] = (problem, cost)
+    return cost
 
 
 def group_channels(dofs: Sequence[str], orders: Sequence) -> tuple[Channel, ...]:
@@ -202,7 +256,8 @@ def select_dofs(problem, candidates: Sequence[str], orders: Sequence, budget: in
     if problem.sections > SCREEN_SECTIONS:
         screen = dataclasses.replace(problem, sections=SCREEN_SECTIONS)
     active = list(candidates)
-    loop = balanced_loop(screen, group_channels(active, orders))
+    cut = SCREEN_MODE_CUTOFF * float(problem.band[1])
+    loop = balanced_loop(screen, group_channels(active, orders), max_frequency=cut)
     res = design_output_feedback(loop.A, loop.B, loop.C, **loop.kwargs(),
                                  solver_options=SELECT_IPOPT, min_decay=min_decay,
                                  raise_on_failure=False, max_homotopy_steps=10)
@@ -250,7 +305,8 @@ def select_dofs(problem, candidates: Sequence[str], orders: Sequence, budget: in
             keep = [i for i in range(len(active)) if i not in drop]
             cols = np.concatenate([groups[i] for i in keep])
             new_active = [active[i] for i in keep]
-            new_loop = balanced_loop(screen, group_channels(new_active, orders))
+            new_loop = balanced_loop(screen, group_channels(new_active, orders),
+                                     max_frequency=cut)
             ev = _evaluate(new_loop.A, new_loop.B, new_loop.C, F[:, cols], new_loop.Q,
                            new_loop.R, new_loop.X0, gradient=False, decay=min_decay)
             if ev.stable:
