@@ -88,6 +88,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from fsf_opt._errors import InputError, SolverError
+from fsf_opt.optimise._nlp_checks import (
+    _check_hooks,
+    _check_lqr,
+    _check_mask,
+    _check_start,
+    _ipopt_options,
+)
 from fsf_opt.optimise._nlp_problem import NlpProblem
 from fsf_opt.optimise._nlp_runner import SUCCESS_STATUSES, IpoptRunner
 from fsf_opt.optimise._nlp_start import closed_loop_alpha, initial_gain
@@ -95,7 +102,6 @@ from fsf_opt.realised.performance import (
     STABILITY_RTOL,
     LqrCost,
     _evaluate,
-    _gain,
     lqr_cost,
     validate_plant,
 )
@@ -103,16 +109,6 @@ from fsf_opt.realised.performance import (
 __all__ = ["SUCCESS_STATUSES", "OutputFeedbackResult", "design_output_feedback"]
 
 _BARRIER_MUS = (1e-2, 1e-4, 1e-6)
-_DEFAULT_IPOPT = {
-    "tol": 1e-8,
-    "acceptable_tol": 1e-6,
-    "acceptable_iter": 5,
-    "max_iter": 2000,
-    "hessian_approximation": "limited-memory",
-    "limited_memory_max_history": 20,
-    "print_level": 0,
-    "sb": "yes",
-}
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -298,69 +294,6 @@ def design_output_feedback(
     result = _final_result(problem, problem.gain(z), status, runner, init, notes,
                            time.perf_counter() - t_start, **common)
     return result if result.success else _fail(result, raise_on_failure)
-
-
-def _check_mask(mask: object | None, m: int, p: int) -> np.ndarray:
-    if mask is None:
-        return np.ones((m, p), dtype=bool)
-    raw = np.asarray(mask)
-    if raw.shape != (m, p):
-        raise InputError(f"`mask` has the wrong shape; expected {(m, p)} but found "
-                         f"{raw.shape}")
-    if raw.dtype != bool and not np.all((raw == 0) | (raw == 1)):
-        raise InputError("`mask` must be boolean (True = free entry)")
-    if not raw.astype(bool).any():
-        raise InputError("`mask` must leave at least one free entry of `F`; got none")
-    return raw.astype(bool)
-
-
-def _check_hooks(min_decay, max_restarts, stability_rtol, progress, penalty,
-                 constraint) -> float:
-    """Validate the scalar options and hooks; return ``min_decay`` as a float."""
-    try:
-        min_decay = float(min_decay)
-    except (TypeError, ValueError):
-        raise InputError(f"`min_decay` must be a number; got {min_decay!r}") from None
-    if not (np.isfinite(min_decay) and min_decay >= 0):
-        raise InputError(f"`min_decay` must be finite and >= 0; got {min_decay!r}")
-    if isinstance(max_restarts, bool) or not isinstance(max_restarts, (int, np.integer)) \
-            or max_restarts < 0:
-        raise InputError(f"`max_restarts` must be an integer >= 0; got {max_restarts!r}")
-    if not (np.isfinite(stability_rtol) and 0 <= stability_rtol < 1):
-        raise InputError(f"`stability_rtol` must lie in [0, 1); got {stability_rtol!r}")
-    for name, hook in (("progress", progress), ("penalty", penalty)):
-        if hook is not None and not callable(hook):
-            raise InputError(f"`{name}` must be callable or None; got {hook!r}")
-    if constraint is not None and not (callable(constraint) and hasattr(constraint, "size")
-                                       and hasattr(constraint, "lower")):
-        raise InputError("`constraint` must be callable with attributes `size` and `lower`; "
-                         f"got {constraint!r}")
-    return min_decay
-
-
-def _ipopt_options(solver_options: Mapping[str, object] | None) -> dict:
-    opts = dict(_DEFAULT_IPOPT)
-    if solver_options is not None:
-        if not isinstance(solver_options, Mapping):
-            raise InputError(f"`solver_options` must be a mapping; got {solver_options!r}")
-        opts.update({str(k).removeprefix("ipopt."): v for k, v in solver_options.items()})
-    return opts
-
-
-def _check_lqr(lqr: object, n: int, m: int) -> None:
-    S, K = getattr(lqr, "S", None), getattr(lqr, "K", None)
-    if np.shape(S) != (n, n) or np.shape(K) != (m, n) or not np.isfinite(getattr(lqr, "J", 0)):
-        raise InputError(f"`lqr` must be an LqrCost of this plant (S {(n, n)}, K {(m, n)}); "
-                         f"got S {np.shape(S)}, K {np.shape(K)}")
-
-
-def _check_start(F0: object, mask: np.ndarray) -> np.ndarray:
-    F0_arr = _gain(F0, *mask.shape, "F0")
-    bad = np.abs(F0_arr[~mask]) > 0
-    if bad.any():
-        where = [tuple(int(i) for i in ij) for ij in np.argwhere(~mask)[bad]]
-        raise InputError(f"`F0` must be zero where `mask` is False; nonzero at {where}")
-    return F0_arr
 
 
 def _no_start_result(A, B, C, F_ls, notes, runner, wall, *, J_lqr, min_decay,
