@@ -17,8 +17,10 @@ the threshold for ``STALL_LEVELS`` levels the weakest one is dropped (the
 group-lasso ranking decides).  The continuation runs on a *screening* realisation
 (same band, ``SCREEN_SECTIONS`` Oustaloup sections: 110 instead of 374 states on
 the ABE beam; plant modes above ``SCREEN_MODE_CUTOFF`` times the band's upper edge
-truncated, none on the ABE beam, 71 of 102 on ``cantilever_beam:50``: 368 instead
-of 510 states) and stops at a short list of ``budget + 2`` groups;
+truncated, none on the ABE beam, 50 of 102 on ``cantilever_beam:50``: 410 instead
+of 510 states, same short list and design as without the cut, whereas a cut at 10x
+(368 states) changed the short list and ended 0.8 % worse) and stops at a short list
+of ``budget + 2`` groups;
 :mod:`fsf_opt.optimise.design_search` then polishes (unpenalised NLP on the problem's own
 realisation, ideal-loop check included) every ``budget``-subset of the short list
 and keeps the best.  Far along the path (large ``lambda``, ``J`` several times
@@ -66,7 +68,7 @@ LAMBDA0, LAMBDA_GROWTH, MAX_LEVELS = 1e-3, 2.5, 14
 SCREEN_SECTIONS = 3
 #: Screening truncation: plant modes above this multiple of the band's upper edge are
 #: left out of the screening model (module docstring).
-SCREEN_MODE_CUTOFF = 10.0
+SCREEN_MODE_CUTOFF = 30.0
 #: Levels without a pruned group after which the weakest group is dropped.
 STALL_LEVELS = 2
 
