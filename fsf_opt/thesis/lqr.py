@@ -110,15 +110,16 @@ def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     """
     from scipy.linalg import solve_continuous_are
 
+    S_nk = None
     if G0 is not None and A.shape[0] >= LARGE_CARE:
         try:
-            S = care_newton(A, B, Q, R, G0)
+            S_nk = care_newton(A, B, Q, R, G0)
         except NotStabilisableError:
             pass
         else:
-            S = 0.5 * (S + S.T)
-            if care_residual(A, B, Q, R, S) <= 1e-12:
-                return S
+            S_nk = 0.5 * (S_nk + S_nk.T)
+            if care_residual(A, B, Q, R, S_nk) <= 1e-12:
+                return S_nk
     try:
         S = solve_continuous_are(A, B, Q, R)
     except (np.linalg.LinAlgError, ValueError) as exc:
@@ -127,7 +128,7 @@ def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
                 f"LQR failed: the CARE has no stabilising solution ({exc}); check that every "
                 "unstable or undamped mode is reached by an actuator and weighted in Q"
             ) from None
-        S = care_newton(A, B, Q, R, G0)
+        S = care_newton(A, B, Q, R, G0) if S_nk is None else S_nk  # not twice
     return 0.5 * (S + S.T)
 
 
