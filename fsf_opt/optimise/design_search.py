@@ -12,8 +12,9 @@ Stages
    (:mod:`fsf_opt.optimise.selection`): a smoothed group lasso on the scaled gain whose
    weight grows, pruning groups as they vanish, until a short list of
    ``budget + SHORTLIST_EXTRA`` DOFs remains; then stages 2-3 run on every
-   ``budget``-subset of the short list (through ``run_sweep``) and the best
-   stable design wins.  With at most ``budget + SHORTLIST_EXTRA`` candidates (the
+   ``budget``-subset of the short list (through ``run_sweep``; a first pass with
+   an iteration limit, :mod:`fsf_opt.optimise._shortlist`) and the best stable
+   design wins.  With at most ``budget + SHORTLIST_EXTRA`` candidates (the
    2-DOF problems) the continuation is skipped and that comparison is exhaustive.
 2. **Polish**: the unpenalised NLP (:func:`fsf_opt.optimise.nlp.design_output_feedback`,
    on the balanced realised loop) on the channels of the chosen DOFs, started
@@ -58,6 +59,7 @@ from fsf_opt._errors import FsfError, InputError, SolverError
 from fsf_opt._validate import check_interval
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.orders import base_denominator, format_order, parse_order
+from fsf_opt.optimise._shortlist import polish_shortlist
 from fsf_opt.optimise.ideal_margin import STABILITY_FLOOR, IdealLoop
 from fsf_opt.optimise.selection import blas_threads, select_dofs
 from fsf_opt.optimise.support import (
@@ -296,9 +298,9 @@ def _polish_shortlist(problem, shortlist, ords, budget, decay, margin, J_lqr, ba
                                  say=say)
     t1 = time.perf_counter()
     subsets = list(itertools.combinations(shortlist, budget))
-    rows = polish_subsets(problem, subsets, ords, min_decay=decay, min_ideal_margin=margin,
-                          J_lqr=J_lqr, baseline=baseline, scheduler=scheduler, say=say,
-                          label="polish")
+    rows = polish_shortlist(problem, subsets, ords, min_decay=decay, min_ideal_margin=margin,
+                            J_lqr=J_lqr, baseline=baseline, scheduler=scheduler, say=say,
+                            label="polish")
     feasible = [r for r in rows if r["feasible"]]
     sel_info["shortlist_polish"] = [_row(r) for r in rows]
     sel_info["shortlist_wall_s"] = time.perf_counter() - t1

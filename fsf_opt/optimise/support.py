@@ -92,7 +92,8 @@ def _iteration_progress(say, label, J_lqr):
 def design_on_support(problem, dofs: Sequence[str], orders: Sequence[Fraction], *,
                       min_decay: float, min_ideal_margin: float | None, J_lqr: float,
                       baseline=None, say=None, label: str = "polish",
-                      max_homotopy_steps: int = 40) -> SupportDesign:
+                      max_homotopy_steps: int = 40, max_iter: int | None = None
+                      ) -> SupportDesign:
     """Polish on the channels of ``dofs`` with the ideal-loop check (module docstring,
     stages 2-3).
 
@@ -111,7 +112,8 @@ def design_on_support(problem, dofs: Sequence[str], orders: Sequence[Fraction], 
     stages: list = []
     res = design_output_feedback(
         loop.A, loop.B, loop.C, **loop.kwargs(), F0=F0, min_decay=min_decay,
-        solver_options=POLISH_IPOPT, progress=_iteration_progress(say, label, J_lqr),
+        solver_options=POLISH_IPOPT if max_iter is None else dict(POLISH_IPOPT, max_iter=max_iter),
+        progress=_iteration_progress(say, label, J_lqr),
         raise_on_failure=False, max_homotopy_steps=max_homotopy_steps)
     init = "baseline" if res.initialisation == "F0" else res.initialisation
     stages.append(_stage(f"{label} on {', '.join(dofs)}", res, init))
@@ -163,30 +165,34 @@ def _stage(name: str, res, init: str) -> dict:
 
 def _subset_task(task) -> dict:
     """Polish one subset (a :func:`run_sweep` task; picklable)."""
-    problem, dofs, orders, decay, margin, J_lqr, baseline, label = task
+    problem, dofs, orders, decay, margin, J_lqr, baseline, label, max_iter = task
     t0 = time.perf_counter()
     with blas_threads(1):
         try:
             d = design_on_support(problem, dofs, orders, min_decay=decay,
                                   min_ideal_margin=margin, J_lqr=J_lqr, baseline=baseline,
-                                  label=label, max_homotopy_steps=ENUMERATION_HOMOTOPY_STEPS)
+                                  label=label, max_homotopy_steps=ENUMERATION_HOMOTOPY_STEPS,
+                                  max_iter=max_iter)
         except FsfError as exc:
+            res = getattr(exc, "result", None)
             return {"dofs": list(dofs), "ratio": math.inf, "feasible": False,
-                    "error": str(exc)[:300], "wall_s": time.perf_counter() - t0}
+                    "error": str(exc)[:300], "wall_s": time.perf_counter() - t0,
+                    "status": getattr(res, "status", "error"),
+                    "best_ratio": float(getattr(res, "ratio", math.inf))}
     return {"dofs": list(dofs), "ratio": d.ratio, "feasible": True,
             "ideal_margin_rad": d.ideal_margin, "tightened": d.tightened,
             "wall_s": time.perf_counter() - t0, "design": d}
 
 
 def polish_subsets(problem, subsets, orders, *, min_decay, min_ideal_margin, J_lqr,
-                   baseline=None, scheduler=None, say=None, label="validation"
-                   ) -> list[dict]:
+                   baseline=None, scheduler=None, say=None, label="validation",
+                   max_iter=None) -> list[dict]:
     """The polish on each subset of DOFs (via :func:`fsf_opt.optimise.sweep.run_sweep`); rows
     ``{"dofs", "ratio", "feasible", ...}`` in the order of ``subsets``."""
     from fsf_opt.optimise.sweep import run_sweep
 
     tasks = [(problem, tuple(s), tuple(orders), min_decay, min_ideal_margin, J_lqr, baseline,
-              label) for s in subsets]
+              label, max_iter) for s in subsets]
     report = None
     if say is not None:
         def report(done, total):
