@@ -112,7 +112,7 @@ def test_large_model_care_agrees_with_scipy(name, monkeypatch):
 
 
 def test_shortlist_repolishes_only_a_leading_subset_stopped_by_the_limit(monkeypatch):
-    import fsf_opt.optimise.design_search as ds
+    import fsf_opt.optimise._shortlist as ds
     from fsf_opt.optimise import _shortlist
 
     calls = []

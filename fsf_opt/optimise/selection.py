@@ -162,7 +162,7 @@ _TRUNCATED_LQR: dict = {}
 
 def _truncated_lqr(problem, loop, keep: np.ndarray):
     """LQR of the truncated plant (cached per problem object and cut)."""
-    from fsf_opt.realised.performance import lqr_cost
+    from fsf_opt.realised.lqr_cost import lqr_cost
     from fsf_opt.thesis.lqr import newton_start
 
     n_p = loop.plant.n
