@@ -79,6 +79,9 @@ class BoxBound:
         (diagonal set to zero).
     ok
         False when the Neumann series does not converge on this box (``h >= 1``).
+    psi
+        ``(n, K, K)`` second-order centre motion ``sum_kl delta_k delta_l psi_ikl``
+        (:mod:`verification._box_taylor`), or ``None`` (first order only).
     """
 
     lam: np.ndarray
@@ -87,6 +90,25 @@ class BoxBound:
     zdiag: np.ndarray
     off: np.ndarray
     ok: bool = True
+    psi: np.ndarray | None = None
+
+    def quad_min(self, e: complex) -> np.ndarray:
+        """Lower bound of ``Im(e sum_kl delta_k delta_l psi_ikl)`` over the box, per ``i``:
+        ``sum_k min(0, a_kk w_k^2) - sum_{k<l} |a_kl + a_lk| w_k w_l``."""
+        if self.psi is None:
+            return np.zeros(self.lam.size)
+        a = (self.psi * e).imag
+        dg = np.einsum("ikk->ik", a)
+        out = np.minimum(dg, 0.0) @ (self.w ** 2)
+        sym = np.abs(a + a.transpose(0, 2, 1))
+        ww = np.triu(np.outer(self.w, self.w), 1)
+        return out - np.einsum("ikl,kl->i", sym, ww)
+
+    def quad_size(self) -> np.ndarray:
+        """Bound of ``|sum_kl delta_k delta_l psi_ikl|`` over the box, per ``i``."""
+        if self.psi is None:
+            return np.zeros(self.lam.size)
+        return np.einsum("ikl,k,l->i", np.abs(self.psi), self.w, self.w)
 
 
 def box_bound(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray) -> BoxBound:

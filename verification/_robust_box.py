@@ -44,6 +44,7 @@ from scipy.sparse.csgraph import connected_components
 
 from ._affine_loop import AffineLoop
 from ._box_bound import BoxBound, box_bound
+from ._box_taylor import taylor_bound
 
 _T_GRID = np.array([1.0, 0.3, 0.1, 0.03, 0.01, 3e-3, 1e-3, 3e-4, 1e-4])
 _N_PHI = 9
@@ -56,23 +57,23 @@ def required_angle(kind: str, order: float, zeta: float) -> float:
     return base * order if kind == "ideal" else base
 
 
-def _set_min(lam, phi, w, rho, ang) -> np.ndarray:
-    """``min Im(z e^{-i ang})`` over ``Z_i + disk(rho)`` for every set ``i``."""
+def _set_min(b: BoxBound, rho, ang) -> np.ndarray:
+    """Lower bound of ``Im(z e^{-i ang})`` over ``Z_i + disk(rho)`` for every set ``i``
+    (with the second-order centre motion of ``b.psi``, :meth:`BoxBound.quad_min`)."""
     e = np.exp(-1j * ang)
-    lin = np.abs((phi * e).imag) @ w
-    val = (lam * e).imag - lin - rho
-    scale = np.abs(lam) + np.abs(phi) @ w + rho
+    lin = np.abs((b.phi * e).imag) @ b.w
+    val = (b.lam * e).imag - lin - rho + b.quad_min(e)
+    scale = np.abs(b.lam) + np.abs(b.phi) @ b.w + rho + b.quad_size()
     return val - 1e-13 * scale
 
 
-def _sets_in_region(lam, phi, w, rho, theta: float) -> np.ndarray:
+def _sets_in_region(b: BoxBound, rho, theta: float) -> np.ndarray:
     """Whether each set lies in ``{|arg z| >= theta}`` (module docstring)."""
     if theta > np.pi / 2:
-        return (_set_min(lam, phi, w, rho, theta) > 0) \
-            & (_set_min(lam, phi, w, rho, np.pi - theta) > 0)
-    ok = np.zeros(lam.size, bool)
+        return (_set_min(b, rho, theta) > 0) & (_set_min(b, rho, np.pi - theta) > 0)
+    ok = np.zeros(b.lam.size, bool)
     for ang in np.linspace(theta, np.pi - theta, _N_PHI):
-        ok |= _set_min(lam, phi, w, rho, ang) > 0
+        ok |= _set_min(b, rho, ang) > 0
     return ok
 
 
@@ -91,8 +92,8 @@ class BoxAnalysis:
         b = self.bound
         if not b.ok:
             return False, np.ones(b.lam.size, bool)
-        p_ok = _sets_in_region(b.lam, b.phi, b.w, self.plain + b.zdiag, theta)
-        i_ok = _sets_in_region(b.lam, b.phi, b.w, self.iso + b.zdiag, theta)
+        p_ok = _sets_in_region(b, self.plain + b.zdiag, theta)
+        i_ok = _sets_in_region(b, self.iso + b.zdiag, theta)
         ncomp = int(self.labels.max()) + 1 if self.labels.size else 0
         comp_plain = np.ones(ncomp, bool)
         comp_iso = self.iso_ok.copy()
@@ -130,7 +131,7 @@ def analyse_box(bound: BoxBound, scaling: np.ndarray | None = None) -> BoxAnalys
     if scaling is not None:
         O = O * scaling[None, :] / scaling[:, None]
     r = O.sum(axis=1)
-    s = np.abs(bound.phi) @ bound.w + bound.zdiag
+    s = np.abs(bound.phi) @ bound.w + bound.zdiag + bound.quad_size()
     d = np.abs(bound.lam[:, None] - bound.lam[None, :]) - s[:, None] - s[None, :]
     touch = d <= r[:, None] + r[None, :]
     np.fill_diagonal(touch, False)
@@ -176,45 +177,63 @@ class BoxResult:
     min_angle: float = np.inf   # least proved |arg| over the proved boxes
     cpu_s: float = 0.0
     reason: str = ""
+    proved_boxes: int = 0   # sub-boxes proved (the others were split or are left)
 
 
 def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
-              max_boxes: int = 400, max_cpu: float = 60.0) -> BoxResult:
+              max_boxes: int = 400, max_cpu: float = 60.0, second_order: bool = True
+              ) -> BoxResult:
     """Prove ``|arg lambda(A(q))| >= theta`` for every ``q`` in ``[lo, hi]`` by branch and
-    bound (module docstring); unproved sub-boxes are returned when the budget runs out."""
+    bound (module docstring); unproved sub-boxes are returned when the budget runs out.
+
+    ``second_order`` (default) bounds each box by :func:`verification._box_taylor.
+    taylor_bound` (second-order centres, decoupled radii) and falls back to the first-
+    order :func:`verification._box_bound.box_bound` when that one proves the box."""
     t0 = time.process_time()
     queue = deque([(np.asarray(lo, float), np.asarray(hi, float))])
-    done, min_angle = 0, np.inf
+    done, min_angle, n_ok = 0, np.inf, 0
     while queue:
         if done >= max_boxes or time.process_time() - t0 > max_cpu:
             why = (f"budget of {max_boxes} boxes" if done >= max_boxes
                    else f"budget of {max_cpu:g} CPU s")
             return BoxResult(False, theta, done, list(queue), min_angle,
                              time.process_time() - t0, f"{why} used up; {len(queue)} "
-                             "sub-box(es) remain unproved")
+                             "sub-box(es) remain unproved", n_ok)
         blo, bhi = queue.popleft()
         done += 1
-        bound = box_bound(loop, blo, bhi)
-        an = analyse_box(bound)
-        ok, fail = an.passes(theta)
-        if not ok and bound.ok:
-            an2 = analyse_box(bound, perron_scaling(bound.off))
-            ok2, fail2 = an2.passes(theta)
-            if ok2 or fail2.sum() < fail.sum():
-                an, ok, fail = an2, ok2, fail2
+        an, ok, fail = _try_box(taylor_bound(loop, blo, bhi) if second_order
+                                else box_bound(loop, blo, bhi), theta)
+        if not ok and second_order:
+            an1, ok1, fail1 = _try_box(box_bound(loop, blo, bhi), theta)
+            if ok1:
+                an, ok, fail = an1, ok1, fail1
         if ok:
             min_angle = min(min_angle, proved_angle(an, lo=theta))
+            n_ok += 1
             continue
         k = _split_axis(an.bound, fail, blo, bhi)
         if k < 0:
             return BoxResult(False, theta, done, [(blo, bhi), *queue], min_angle,
-                             time.process_time() - t0, "a sub-box cannot be split further")
+                             time.process_time() - t0, "a sub-box cannot be split further",
+                             n_ok)
         mid = 0.5 * (blo[k] + bhi[k])
         a_hi, b_lo = bhi.copy(), blo.copy()
         a_hi[k], b_lo[k] = mid, mid
         queue.extend([(blo, a_hi), (b_lo, bhi)])
     return BoxResult(True, theta, done, [], min_angle, time.process_time() - t0,
-                     f"proved on {done} sub-box(es)")
+                     f"proved on {n_ok} sub-box(es) ({done} analysed)", n_ok)
+
+
+def _try_box(bound: BoxBound, theta: float) -> tuple[BoxAnalysis, bool, np.ndarray]:
+    """Analyse ``bound`` plainly and under the Perron scaling; the better outcome."""
+    an = analyse_box(bound)
+    ok, fail = an.passes(theta)
+    if not ok and bound.ok:
+        an2 = analyse_box(bound, perron_scaling(bound.off))
+        ok2, fail2 = an2.passes(theta)
+        if ok2 or fail2.sum() < fail.sum():
+            an, ok, fail = an2, ok2, fail2
+    return an, ok, fail
 
 
 def _split_axis(b: BoxBound, fail: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> int:

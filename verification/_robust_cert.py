@@ -64,15 +64,16 @@ def loop_verdict(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, names: tuple,
     target = theta_f if wc.margin_rad + theta0 >= theta_f else theta0
     res = prove_box(loop, lo, hi, target, max_boxes=max_boxes,
                     max_cpu=max(1.0, max_cpu - (time.process_time() - t0)))
-    out.update(boxes=res.boxes, proved_damping=_damping_of(res.min_angle, loop.kind,
-                                                           loop.order) if res.proved else None,
+    out.update(boxes=res.boxes, boxes_proved=res.proved_boxes,
+               proved_damping=_damping_of(res.min_angle, loop.kind, loop.order)
+               if res.proved else None,
                proved_margin_rad=(res.min_angle - theta0) if res.proved else None,
                remaining=[{"low": lo_.tolist(), "high": hi_.tolist()}
                           for lo_, hi_ in res.remaining[:10]],
                n_remaining=len(res.remaining))
     if res.proved:
         verdict = "robust" if target == theta_f else "marginal"
-        why = (f"proved on {res.boxes} sub-box(es): every pole damped at least "
+        why = (f"proved on {res.proved_boxes} sub-box(es): every pole damped at least "
                f"{out['proved_damping']:.3g}" + ("" if verdict == "robust" else
                 f"; below the floor {floor:.3g} at {_point_text(point)} "
                 f"(damping {out['worst_damping']:.3g})"))
@@ -87,23 +88,54 @@ def _point_text(point: dict) -> str:
     return ", ".join(f"{k} = {v:.5g}" for k, v in point.items())
 
 
-def monte_carlo(loops: dict[str, AffineLoop], lo, hi, samples: int, seed: int) -> dict:
-    """Exact eigen tests at ``samples`` seeded uniform points (evidence, not a proof)."""
+def _mc_chunk(task: tuple) -> np.ndarray:
+    """Angular margins of one chunk of Monte-Carlo points (a :func:`run_sweep` task)."""
+    loop, qs = task
+    return np.array([angle_margin(loop.matrix(q), loop.kind, loop.order)[0] for q in qs])
+
+
+def monte_carlo(loops: dict[str, AffineLoop], lo, hi, samples: int, seed: int, *,
+                scheduler: str | None = None, chunks: int = 16) -> dict:
+    """Exact eigen tests at ``samples`` seeded uniform points (evidence, not a proof).
+
+    The points are drawn up front from one seeded generator and evaluated in ``chunks``
+    independent tasks on Dask (:func:`fsf_opt.optimise.sweep.run_sweep`, ``scheduler``
+    as there: local threads by default, ``"serial"`` for a plain loop), so the counts do
+    not depend on the scheduler.
+    """
+    from fsf_opt.optimise.sweep import run_sweep
+
     rng = np.random.default_rng(seed)
     qs = rng.uniform(lo, hi, size=(samples, len(lo)))
+    parts = [p for p in np.array_split(qs, max(1, min(chunks, samples))) if len(p)]
     out = {}
     for name, loop in loops.items():
-        m = np.array([angle_margin(loop.matrix(q), loop.kind, loop.order)[0] for q in qs])
+        m = np.concatenate(run_sweep(_mc_chunk, [(loop, p) for p in parts],
+                                     scheduler=scheduler))
         out[name] = {"samples": samples, "seed": seed, "n_unstable": int(np.sum(m <= 0)),
                      "worst_margin_rad": float(m.min()),
                      "evidence": "sampled eigen tests (not a certificate)"}
     return out
 
 
+def robust_table(rob: dict) -> list[str]:
+    """Markdown table of the box results: loop, verdict, boxes proved / left, least
+    proved damping, CPU s."""
+    lines = ["| loop | verdict | boxes proved | boxes left | least proved damping | CPU s |",
+             "| --- | --- | --- | --- | --- | --- |"]
+    for name, v in rob["loops"].items():
+        left = v.get("n_remaining", 0) or 0
+        proved = v.get("boxes_proved", "-")
+        pd = v.get("proved_damping")
+        lines.append(f"| {name} | {v['verdict']} | {proved} | {left} | "
+                     f"{'-' if pd is None else f'{pd:.4g}'} | {v['cpu_s']:.1f} |")
+    return lines
+
+
 def robust_certificate(problem: Problem, design: Design, unc: Uncertainty, loop: str, *,
                        floor: float, max_cpu: float = 60.0, max_boxes: int = 2000,
                        samples: int = 0, seed: int = 0, truth: bool = True,
-                       progress=None) -> dict:
+                       progress=None, scheduler: str | None = None) -> dict:
     """Verdicts over the box ``unc`` for every requested loop, and on the truth model.
 
     Returns ``{"box": ..., "loops": {name: verdict dict}, "montecarlo": ...}``; names are
@@ -129,7 +161,8 @@ def robust_certificate(problem: Problem, design: Design, unc: Uncertainty, loop:
                 al, *u.box(), u.names, floor=floor, max_cpu=max_cpu, max_boxes=max_boxes,
                 seed=seed)
         if samples and not prefix:
-            out["montecarlo"] = monte_carlo(loops, lo, hi, samples, seed)
+            out["montecarlo"] = monte_carlo(loops, lo, hi, samples, seed,
+                                            scheduler=scheduler)
     order = ("not robust", "inconclusive", "marginal", "robust")
     out["verdict"] = min((v["verdict"] for v in out["loops"].values()), key=order.index)
     return out

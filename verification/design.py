@@ -238,7 +238,8 @@ def certify_design(
     floor = _floor(problem, min_damping)
     damping = damping_report(problem, design, loops, floor, m)
     findings += marginal_text(damping)
-    box = _robust_box_part(problem, design, robust, loop, floor, robust_cpu, samples, seed, say)
+    box = _robust_box_part(problem, design, robust, loop, floor, robust_cpu, samples, seed, say,
+                           scheduler)
     if box is not None:
         findings += box[1]
     rob = mc = None
@@ -297,7 +298,8 @@ def _floor(problem: Problem, min_damping: float | None) -> float:
     return DEFAULT_MIN_DAMPING if unc is None or unc.min_damping is None else unc.min_damping
 
 
-def _robust_box_part(problem, design, robust, loop, floor, cpu, samples, seed, say):
+def _robust_box_part(problem, design, robust, loop, floor, cpu, samples, seed, say,
+                     scheduler=None):
     """``(robust_certificate dict, findings)`` or ``None`` (issue 9)."""
     if robust is None:
         return None
@@ -317,7 +319,8 @@ def _robust_box_part(problem, design, robust, loop, floor, cpu, samples, seed, s
         unc = scaling_box(problem.structure, robust)
     rob = robust_certificate(problem, design, unc, "both" if loop == "sampled" else loop,
                              floor=floor, max_cpu=cpu, samples=samples if robust == "problem"
-                             else 0, seed=seed, truth=robust == "problem", progress=say)
+                             else 0, seed=seed, truth=robust == "problem", progress=say,
+                             scheduler=scheduler)
     return rob, robust_findings(rob)
 
 

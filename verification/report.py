@@ -51,6 +51,10 @@ def markdown(
             f"{'verified' if r.certified else 'none'} | {r.method} | "
             f"{r.margin_rad:.3e} | {r.distance_margin:.3e} | {r.wall_s:.2f} |"
         )
+    if getattr(cert, "robust_box", None):
+        from ._robust_cert import robust_table
+
+        lines += ["", "## Robust box certificate", ""] + robust_table(cert.robust_box)
     lines += ["", "## Re-checks", ""]
     checked = list(cert.loops.items())
     if cert.robust is not None:
