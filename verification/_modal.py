@@ -102,6 +102,7 @@ from ._basis import Schur, build_blocks, clusters_of
 from ._eigen import Spectrum
 from ._eigen import spectrum as compute_spectrum
 from ._lmi import default_form, lmi_blocks
+from ._residual import accurate_residual, gamma, inverse_bound
 from ._sdp import solve_lmi
 
 __all__ = ["ModalResult", "modal_certificate"]
@@ -153,7 +154,6 @@ def _block_margin(form, q, lam, unknowns, eps):
 def _attempt(schur, q, form, w, vr, clusters, eps, solver_options, max_block):
     """One assembly; returns (verified, retry, reason, checks)."""
     As = schur.As
-    n = As.shape[0]
     blocks, bad = build_blocks(schur, w, vr, clusters, pair_limit=1e3)
     if bad:
         return False, True, "; ".join(bad), {}
@@ -192,22 +192,56 @@ def _attempt(schur, q, form, w, vr, clusters, eps, solver_options, max_block):
     if failed:
         more = f" (and {len(failed) - 3} more)" if len(failed) > 3 else ""
         return False, False, "; ".join(failed[:3]) + more, checks
+    eta_min = float(min(etas))
+    checks.update(_bound(As, blocks, eta_min))
+    ok = bool(checks["E_bound"] <= 0.5 * eta_min)
+    how = checks["bound_method"]
+    if ok:
+        reason = (
+            f"modal blocks certified; perturbation bound ||E|| <= {checks['E_bound']:.3g} "
+            f"({how}) is below half the smallest block margin {eta_min:.3g} "
+            f"(cond(T) {checks['cond_T']:.3g})"
+        )
+    else:
+        reason = (
+            f"perturbation bound ||E|| <= {checks['E_bound']:.3g} ({how}) is not below half "
+            f"the smallest block margin {eta_min:.3g} (cond(T) {checks['cond_T']:.3g})"
+        )
+    return ok, not ok, reason, checks
+
+
+def _bound(As: np.ndarray, blocks: list, eta_min: float) -> dict:
+    """Rigorous bound of ``||E||_2`` (module docstring), with the numbers behind it.
+
+    First ``(||R_hat|| + rounding) / sigma_min(T)``; if that is not below half of
+    ``eta_min``, the sharper bound of :mod:`verification._residual` (residual in
+    error-free pieces, approximate inverse of ``T``), which is the one used then.
+    """
+    n = As.shape[0]
     T = np.column_stack([b.cols for b in blocks])
     Lam = sla.block_diag(*[b.lam for b in blocks])
     R = As @ T - T @ Lam
     sv = np.linalg.svd(T, compute_uv=False)
     sig_min = sv[-1] - 10 * n * _U * sv[0]
-    gamma = (n + 2) * _U / (1 - (n + 2) * _U)
-    dR = gamma * np.linalg.norm(np.abs(As) @ np.abs(T) + np.abs(T) @ np.abs(Lam), "fro")
+    g = gamma(n + 2)
+    dR = g * np.linalg.norm(np.abs(As) @ np.abs(T) + np.abs(T) @ np.abs(Lam), "fro")
     r_norm = float(np.linalg.norm(R, "fro"))  # >= ||R||_2
     bound = (r_norm + dR) * (1 + 1e-8) / sig_min if sig_min > 0 else np.inf
-    eta_min = float(min(etas))
+    checks: dict = {
+        "residual_norm": r_norm,
+        "residual_rounding_bound": float(dR),
+        "sigma_min_T": float(sv[-1]),
+        "cond_T": float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf,
+        "E_bound_svd": float(bound),
+        "bound_method": "residual / sigma_min(T)",
+    }
+    if not bound <= 0.5 * eta_min:
+        checks.update(_sharp_bound(As, T, blocks))
+        if checks.get("E_bound_inverse", np.inf) < bound:
+            bound = checks["E_bound_inverse"]
+            checks["bound_method"] = "error-free residual, approximate inverse of T"
     checks.update(
         {
-            "residual_norm": r_norm,
-            "residual_rounding_bound": float(dR),
-            "sigma_min_T": float(sv[-1]),
-            "cond_T": float(sv[0] / sv[-1]) if sv[-1] > 0 else np.inf,
             "E_bound": float(bound),
             "block_margin_min": eta_min,
             "E_bound_threshold": 0.5 * eta_min,
@@ -218,18 +252,28 @@ def _attempt(schur, q, form, w, vr, clusters, eps, solver_options, max_block):
         E = np.linalg.solve(T, R)
         mask = sla.block_diag(*[np.ones(b.lam.shape) for b in blocks]) == 0
         checks["offblock_residual_computed"] = float(np.linalg.norm(np.where(mask, E, 0.0), 2))
-    ok = bool(bound <= 0.5 * eta_min)
-    if ok:
-        reason = (
-            f"modal blocks certified; perturbation bound ||E|| <= {bound:.3g} is below "
-            f"half the smallest block margin {eta_min:.3g} (cond(T) {checks['cond_T']:.3g})"
-        )
-    else:
-        reason = (
-            f"perturbation bound ||E|| <= {bound:.3g} is not below half the smallest block "
-            f"margin {eta_min:.3g} (cond(T) {checks['cond_T']:.3g})"
-        )
-    return ok, not ok, reason, checks
+    return checks
+
+
+def _sharp_bound(As: np.ndarray, T: np.ndarray, blocks: list) -> dict:
+    """Checks of the :mod:`verification._residual` bound (empty if it cannot run)."""
+    spans, start = [], 0
+    for b in blocks:
+        m = b.lam.shape[0]
+        spans.append((slice(start, start + m), b.lam))
+        start += m
+    got = accurate_residual(As, T, spans)
+    if got is None:
+        return {"sharp_bound": "skipped: slice grid could underflow"}
+    R, r_err = got
+    inv = inverse_bound(T, R, r_err)
+    return {
+        "residual_norm_accurate": float(np.linalg.norm(R, "fro")),
+        "residual_accurate_error": float(r_err),
+        "inverse_theta": inv["theta"],
+        "YR_norm": inv["YR_norm"],
+        "E_bound_inverse": inv["E_bound"],
+    }
 
 
 def modal_certificate(

@@ -138,11 +138,24 @@ def certify_common(
     if stable and n <= sdp_max_n:  # an eigen-unstable matrix cannot be certified
         lmi = solve_lmi(bal.mats, q, form=form, rel_margin=rel, solver_options=opts)
     verified = lmi is not None and lmi.verified
-    verdict = verdict_from(stable, verified)
+    # an undecided matrix makes the verdict inconclusive, unless another one is
+    # resolvably unstable
+    undecided = [i for i, r in enumerate(reports) if not r.decided]
+    decided = not undecided or any(r.decided and not r.stable for r in reports)
+    if decided and not stable:
+        worst = min((i for i, r in enumerate(reports) if r.decided and not r.stable),
+                    key=lambda i: reports[i].distance_margin)
+    verdict = verdict_from(stable, verified, decided)
     w = reports[worst]
     n_vert, n_smp = len(verts), len(smp)
     evidence, reason, method = _common_words(verdict, lmi, form, n_vert, n_smp, n_bad,
                                              labels[worst], w, n, sdp_max_n)
+    if not decided:
+        first = undecided[0]
+        evidence = (f"eigen test at {n_vert} vertex matrices and {n_smp} samples: "
+                    f"{len(undecided)} undecided, none resolvably unstable")
+        reason = (f"Inconclusive: the eigen test cannot decide at {labels[first]}: "
+                  f"{reports[first].reason}.")
     checks = {
         "eigen_distance_margin_min": w.distance_margin,
         "eigen_margin_rad_min": min(r.margin_rad for r in reports),
@@ -158,6 +171,7 @@ def certify_common(
         verdict=verdict,
         stable=stable,
         certified=verdict == "certified",
+        eigen_decided=decided,
         margin_rad=checks["eigen_margin_rad_min"],
         distance_margin=w.distance_margin,
         eigenvalues=w.eigenvalues,

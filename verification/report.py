@@ -39,7 +39,7 @@ def markdown(
     for name, c in cert.loops.items():
         lines.append(
             f"| {name} | {c.eigenvalues.size} | {c.order:.4g} | {c.verdict} | "
-            f"{'stable' if c.stable else 'unstable'} | "
+            f"{_eigen_word(c)} | "
             f"{'verified' if c.certified else 'none'} | {c.method} | "
             f"{c.margin_rad:.3e} | {c.distance_margin:.3e} | {c.wall_s:.2f} |"
         )
@@ -47,7 +47,7 @@ def markdown(
         r = cert.robust
         lines.append(
             f"| robust | {r.details.get('n_vertices', '?')} vertices | {r.order:.4g} | "
-            f"{r.verdict} | {'stable' if r.stable else 'unstable'} | "
+            f"{r.verdict} | {_eigen_word(r)} | "
             f"{'verified' if r.certified else 'none'} | {r.method} | "
             f"{r.margin_rad:.3e} | {r.distance_margin:.3e} | {r.wall_s:.2f} |"
         )
@@ -120,6 +120,13 @@ GLOSSARY = (
     ("certified / unstable / inconclusive", "re-checked certificate and stable eigen test / "
      "eigen test finds a growing mode / eigen-stable but no certificate verified."),
 )
+
+
+def _eigen_word(c) -> str:
+    """The eigen-test column: "stable", "unstable" or "undecided" (``eigen_decided`` False)."""
+    if not c.eigen_decided:
+        return "undecided"
+    return "stable" if c.stable else "unstable"
 
 
 def _why_inconclusive(c) -> str:
