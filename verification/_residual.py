@@ -35,8 +35,9 @@ pieces.  The allowance on ``R`` is thus about :math:`u\|R\|` instead of
 
 **Approximate inverse** (:func:`inverse_bound`).  With ``Y`` a computed inverse of
 ``T``, :math:`\theta \ge \|I - YT\|_2` is bounded from
-:math:`fl(YT)` and :math:`\gamma_n\|Y\|_F\|T\|_F`; if :math:`\theta < 1`, ``YT``
-and hence ``T`` are invertible and
+:math:`fl(YT)` and :math:`\gamma_n\|Y\|_F\|T\|_F`, or, when that allowance is
+above :math:`10^{-3}`, from :math:`I - YT` formed in error-free pieces as above;
+if :math:`\theta < 1`, ``YT`` and hence ``T`` are invertible and
 
 .. math::  \|T^{-1}R\|_2 = \|(YT)^{-1} Y R\|_2 \le \frac{\|YR\|_2}{1-\theta},
 
@@ -205,8 +206,13 @@ def inverse_bound(T: np.ndarray, R: np.ndarray, r_err: float) -> dict:
     if not np.all(np.isfinite(Y)):
         return {"theta": math.inf, "YR_norm": math.inf, "E_bound": math.inf}
     ny, nt = _fro(Y), _fro(T)
-    F = np.eye(n) - Y @ T
-    theta = (_fro(F) * (1 + 2 * _U) + gamma(n) * ny * nt) * _INFL
+    theta = (_fro(np.eye(n) - Y @ T) * (1 + 2 * _U) + gamma(n) * ny * nt) * _INFL
+    if theta > 1e-3:  # the rounding allowance dominates: form I - Y T error-free
+        got = split_product(Y, T)
+        if got is not None:
+            pieces, err = got
+            F, e_sum = _sum2([np.eye(n)] + [-p for p in pieces])
+            theta = min(theta, (_fro(F) * (1 + 2 * _U) + err + e_sum) * _INFL)
     yr = (_fro(Y @ R) + gamma(n) * ny * _fro(R) + ny * r_err) * _INFL
     bound = yr / (1.0 - theta) if theta < 1 else math.inf
     return {"theta": float(theta), "YR_norm": float(yr), "E_bound": float(bound)}
