@@ -81,6 +81,17 @@ factor-2 safety margin against the rounding constants and the rounding in the
 residual, :math:`\sigma_{\min}(T)`, and (for information only) the computed
 off-block part of :math:`T^{-1} A_s T`.
 
+**Ill-conditioned bases.**  For ``cond(T)`` above about :math:`10^6` (the 120- and
+200-element cantilevers: :math:`1.3 \cdot 10^7`, :math:`8 \cdot 10^7`) the bound above
+is dominated by the rounding allowance of ``R`` and by :math:`1/\sigma_{\min}(T)`.
+When it fails, the bound of :mod:`verification._residual` is used instead: ``R``
+formed from error-free pieces (allowance about :math:`u\|R\|`) and
+:math:`\|E\|_2 \le \|YR\|_2 / (1 - \|I - YT\|_2)` for a computed inverse ``Y``,
+every product with its rounding bound.  Same threshold :math:`\eta_{\min}/2`;
+``checks["bound_method"]`` says which bound decided (``"residual / sigma_min(T)"``
+or ``"error-free residual, approximate inverse of T"``), ``E_bound_svd`` and
+``E_bound_inverse`` give both values.
+
 References
 ----------
 J. Sabatier, M. Moze, C. Farges (2010); M. Moze, J. Sabatier, A. Oustaloup
