@@ -323,6 +323,8 @@ def _design_info(problem, main, cands, ords, budget, sel_info, stages, J_lqr, ma
         "stages": stages,
         "J": main.J, "J_lqr": J_lqr, "ratio": main.ratio,
         "initialisation": main.initialisation,
+        "reduction": main.reduction or {"applied": False, "reason": "no plant mode above "
+                                        "the cut (full model throughout)"},
         "realised_loop": {"max_real_eig": main.max_real_eig, "band": list(problem.band),
                           "sections": problem.sections},
         "ideal_loop": {"margin_rad": main.ideal_margin,

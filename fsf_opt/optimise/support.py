@@ -53,13 +53,16 @@ class SupportDesign:
     target_margin: float | None
     initialisation: str
     stages: list = field(default_factory=list)
+    reduction: dict | None = None
+    """The full-model check of the reduced polish (:mod:`fsf_opt.optimise._reduction`)."""
 
     def summary(self) -> dict:
         return {"dofs": list(self.dofs), "channels": [c.to_dict() for c in self.channels],
                 "gain": self.gain.tolist(), "J": self.J, "ratio": self.ratio,
                 "realised_max_real_eig": self.max_real_eig,
                 "ideal_margin_rad": self.ideal_margin,
-                "ideal_margin_tightened": self.tightened, "initialisation": self.initialisation}
+                "ideal_margin_tightened": self.tightened, "initialisation": self.initialisation,
+                "reduction": self.reduction}
 
 
 def _baseline_start(baseline, channels, mask) -> np.ndarray | None:
@@ -92,10 +95,16 @@ def _iteration_progress(say, label, J_lqr):
 def design_on_support(problem, dofs: Sequence[str], orders: Sequence[Fraction], *,
                       min_decay: float, min_ideal_margin: float | None, J_lqr: float,
                       baseline=None, say=None, label: str = "polish",
-                      max_homotopy_steps: int = 40, max_iter: int | None = None
-                      ) -> SupportDesign:
+                      max_homotopy_steps: int = 40, max_iter: int | None = None,
+                      reduce: bool = True) -> SupportDesign:
     """Polish on the channels of ``dofs`` with the ideal-loop check (module docstring,
     stages 2-3).
+
+    With ``reduce`` (default) the NLP runs on the loop with the plant modes above
+    :data:`fsf_opt.optimise._reduction.REDUCTION_CUTOFF` times the band edge truncated,
+    and its gain is checked (and if need be re-polished) on the full loop
+    (:mod:`fsf_opt.optimise._reduction`); ``J``, ``ratio`` and ``max_real_eig`` are
+    always the full loop's, the check is in ``SupportDesign.reduction``.
 
     Raises
     ------
@@ -103,31 +112,26 @@ def design_on_support(problem, dofs: Sequence[str], orders: Sequence[Fraction], 
         IPOPT failure (status in the message, ``exc.result``), no stabilising gain, or
         an ideal-loop margin that cannot be reached.
     """
-    from fsf_opt.optimise.nlp import design_output_feedback
+    from fsf_opt.optimise._reduction import reduction_cut
 
     dofs = tuple(dofs)
     channels = group_channels(dofs, orders)
-    loop = balanced_loop(problem, channels)
+    cut = reduction_cut(problem) if reduce else None
+    loop = balanced_loop(problem, channels, max_frequency=cut)
     F0 = _baseline_start(baseline, channels, loop.mask)
+    opts = POLISH_IPOPT if max_iter is None else dict(POLISH_IPOPT, max_iter=max_iter)
+    solve = _solver(loop, min_decay, say, label, J_lqr, max_homotopy_steps)
     stages: list = []
-    res = design_output_feedback(
-        loop.A, loop.B, loop.C, **loop.kwargs(), F0=F0, min_decay=min_decay,
-        solver_options=POLISH_IPOPT if max_iter is None else dict(POLISH_IPOPT, max_iter=max_iter),
-        progress=_iteration_progress(say, label, J_lqr),
-        raise_on_failure=False, max_homotopy_steps=max_homotopy_steps)
+    res = solve(F0, opts, None, "")
     init = "baseline" if res.initialisation == "F0" else res.initialisation
     stages.append(_stage(f"{label} on {', '.join(dofs)}", res, init))
     where = f"{label} on {', '.join(dofs)} ({len(channels)} channels)"
-    if not res.success:
-        err = SolverError(f"nlp {where}: IPOPT {res.status}: {res.message}")
-        err.result = res  # type: ignore[attr-defined]
-        raise err
+    _raise_unless(res.success, f"nlp {where}: IPOPT {res.status}: {res.message}", res)
     ideal = IdealLoop(problem, channels)
     F = np.array(res.F)
     margin = ideal.margin(F)
     required = STABILITY_FLOOR if min_ideal_margin is None else min_ideal_margin
-    tightened = False
-    target = min_ideal_margin
+    target, con = min_ideal_margin, None
     if not margin > required:
         target = AUTO_IDEAL_MARGIN if min_ideal_margin is None else max(min_ideal_margin,
                                                                           STABILITY_FLOOR)
@@ -135,26 +139,76 @@ def design_on_support(problem, dofs: Sequence[str], orders: Sequence[Fraction], 
             say(f"nlp {label}: ideal-loop margin {margin:.3e} rad below {required:.1e}; "
                 f"re-solving with the constraint margin >= {target:.1e} rad")
         con = MarginConstraint(ideal, target)
-        res = design_output_feedback(
-            loop.A, loop.B, loop.C, **loop.kwargs(), F0=F, min_decay=min_decay,
-            constraint=con, solver_options=CONSTRAINED_IPOPT,
-            progress=_iteration_progress(say, label + " (ideal margin)", J_lqr),
-            raise_on_failure=False, max_homotopy_steps=max_homotopy_steps)
+        res = solve(F, CONSTRAINED_IPOPT, con, " (ideal margin)")
         stages.append(_stage(f"{label} with ideal margin >= {target:.1e} rad", res, "polish"))
         F = np.array(res.F)
-        margin = ideal.margin(F)
-        tightened = True
-        if not res.success or not margin >= target * (1 - 1e-3):
-            err = SolverError(
-                f"nlp {where}: cannot reach the ideal-loop margin {target:.3e} rad (IPOPT "
-                f"{res.status}, margin {margin:.3e} rad): {res.message}")
-            err.result = res  # type: ignore[attr-defined]
-            raise err
-    return SupportDesign(dofs=dofs, channels=channels, gain=F, J=float(res.J),
-                         ratio=float(res.J / J_lqr), max_real_eig=float(res.max_real_eig),
-                         ideal_margin=float(margin), worst_modes=ideal.worst_modes(F),
-                         tightened=tightened, target_margin=target, initialisation=init,
-                         stages=stages)
+    reduction = None
+    if cut is not None and res.success:
+        F, res, reduction = _checked(problem, channels, F, res, cut, loop.A.shape[0], J_lqr,
+                                     con, opts, min_decay, say, label, stages,
+                                     max_homotopy_steps)
+    margin = ideal.margin(F)
+    if con is None and reduction is not None and not margin > required:
+        _raise_unless(False, f"nlp {where}: the full-model polish left the ideal loop with "
+                             f"margin {margin:.3e} rad", res)
+    if con is not None and (not res.success or not margin >= target * (1 - 1e-3)):
+        _raise_unless(False, f"nlp {where}: cannot reach the ideal-loop margin {target:.3e} "
+                             f"rad (IPOPT {res.status}, margin {margin:.3e} rad): "
+                             f"{res.message}", res)
+    _raise_unless(res.success, f"nlp {where} (full model): IPOPT {res.status}: "
+                               f"{res.message}", res)
+    J = float(res.J) if reduction is None else reduction["J_final"]
+    alpha = float(res.max_real_eig) if reduction is None else reduction["max_real_eig_final"]
+    return SupportDesign(dofs=dofs, channels=channels, gain=F, J=J, ratio=J / J_lqr,
+                         max_real_eig=alpha, ideal_margin=float(margin),
+                         worst_modes=ideal.worst_modes(F), tightened=con is not None,
+                         target_margin=target, initialisation=init, stages=stages,
+                         reduction=reduction)
+
+
+def _raise_unless(ok: bool, message: str, res) -> None:
+    if not ok:
+        err = SolverError(message)
+        err.result = res  # type: ignore[attr-defined]
+        raise err
+
+
+def _solver(loop, min_decay, say, label, J_lqr, max_homotopy_steps):
+    """``solve(F0, options, constraint, suffix)``: the polish NLP on ``loop``."""
+    from fsf_opt.optimise.nlp import design_output_feedback
+
+    def solve(F0, options, constraint, suffix):
+        return design_output_feedback(
+            loop.A, loop.B, loop.C, **loop.kwargs(), F0=F0, min_decay=min_decay,
+            constraint=constraint, solver_options=options,
+            progress=_iteration_progress(say, label + suffix, J_lqr),
+            raise_on_failure=False, max_homotopy_steps=max_homotopy_steps)
+    return solve
+
+
+def _checked(problem, channels, F, res, cut, n_reduced, J_lqr, con, opts, min_decay, say,
+             label, stages, max_homotopy_steps):
+    """The full-model check of a reduced-model gain, and the full polish if it fails
+    (:mod:`fsf_opt.optimise._reduction`); ``(F, res, reduction_info)``."""
+    from fsf_opt.optimise._reduction import check_on_full, needs_full_polish, polish_on_full
+
+    check = check_on_full(problem, channels, F, float(res.J), cut=cut, n_reduced=n_reduced,
+                          J_lqr=J_lqr)
+    check["J_final"], check["max_real_eig_final"] = check["J_full"], check["full_max_real_eig"]
+    if say:
+        say(f"nlp {label}: reduced model ({check['states_reduced']} of "
+            f"{check['states_full']} states): full-model J/J_lqr = {check['ratio_full']:.8f}, "
+            f"gap {check['gap']:.2e}, full loop {'stable' if check['full_stable'] else 'UNSTABLE'}")
+    if not needs_full_polish(check):
+        return F, res, check
+    res = polish_on_full(problem, channels, F, min_decay=min_decay, constraint=con,
+                         solver_options=CONSTRAINED_IPOPT if con is not None else opts,
+                         progress=_iteration_progress(say, label + " (full model)", J_lqr),
+                         max_homotopy_steps=max_homotopy_steps)
+    stages.append(_stage(f"{label} on the full model (warm start)", res, "reduced"))
+    check["full_polish"] = True
+    check["J_final"], check["max_real_eig_final"] = float(res.J), float(res.max_real_eig)
+    return np.array(res.F), res, check
 
 
 def _stage(name: str, res, init: str) -> dict:

@@ -1,0 +1,78 @@
+"""The checked modal reduction of the polish (private; :mod:`fsf_opt.optimise.support`).
+
+The polish NLP of :func:`fsf_opt.optimise.support.design_on_support` runs on the realised
+loop with the plant modes above ``REDUCTION_CUTOFF`` times the band's upper edge
+truncated (a Galerkin projection in modal coordinates, the same cut as the screening of
+:mod:`fsf_opt.optimise.selection`; none on two_dof, two_dof_viscoelastic, abe_beam, so
+those designs are unchanged).  The truncation is never trusted: the gain of the reduced
+model is evaluated on the FULL realised loop (:func:`check_on_full`: ``J`` with its
+error bound, stability), the gap ``J_full / J_reduced - 1`` is recorded in the
+design's ``info["reduction"]``, and if the full loop is unstable or the gap exceeds
+:data:`GAP_RTOL` the polish is repeated on the full model, warm-started from the
+reduced gain (:func:`polish_on_full`).  The figures the design reports (``J``,
+``J/J_lqr``, ``max Re eig``) are always those of the full loop; the ideal fractional
+loop is tested on the full model in any case (:class:`fsf_opt.optimise.ideal_margin.IdealLoop`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fsf_opt.optimise.selection import SCREEN_MODE_CUTOFF, _kept_states, balanced_loop
+
+__all__ = ["GAP_RTOL", "REDUCTION_CUTOFF", "check_on_full", "polish_on_full", "reduction_cut"]
+
+#: Plant modes above this multiple of the band's upper edge are left out of the polish.
+REDUCTION_CUTOFF = SCREEN_MODE_CUTOFF
+#: Largest accepted ``J_full / J_reduced - 1`` before the polish is redone on the full model.
+GAP_RTOL = 1e-3
+
+
+def reduction_cut(problem, cutoff: float | None = REDUCTION_CUTOFF) -> float | None:
+    """The cut frequency (rad/s) of the reduced polish, or ``None`` when no plant mode lies
+    above it (then the polish runs on the full model and nothing is checked twice)."""
+    from fsf_opt.realised.plant import realised_plant
+
+    if cutoff is None:
+        return None
+    cut = float(cutoff) * float(problem.band[1])
+    plant = realised_plant(problem)
+    return cut if _kept_states(plant, plant.n, cut) is not None else None
+
+
+def check_on_full(problem, channels, F: np.ndarray, J_reduced: float, *, cut: float,
+                  n_reduced: int, J_lqr: float) -> dict:
+    """The reduced-model gain ``F`` on the full realised loop: ``J`` with its error bound,
+    stability, and the gap ``J_full / J_reduced - 1`` (``info["reduction"]``)."""
+    from fsf_opt.realised.evaluate import realised_loop
+    from fsf_opt.realised.performance import closed_loop_cost
+
+    loop = realised_loop(problem, tuple(channels))
+    cost = closed_loop_cost(loop.A, loop.B, loop.C, F, loop.Q, loop.R, loop.X0)
+    J = float(cost.J)
+    return {"applied": True, "cut_rad_s": cut, "states_reduced": int(n_reduced),
+            "states_full": int(loop.A.shape[0]),
+            "modes_truncated": int((loop.A.shape[0] - n_reduced) // 2),
+            "J_reduced": float(J_reduced), "J_full": J, "J_full_error": float(cost.J_error),
+            "gap": (J / J_reduced - 1.0) if np.isfinite(J) else np.inf,
+            "ratio_full": J / J_lqr, "full_stable": bool(cost.stable),
+            "full_max_real_eig": float(cost.max_real_eig), "full_polish": False}
+
+
+def needs_full_polish(check: dict) -> bool:
+    """Whether the reduced gain fails the full-model check (unstable or gap too large)."""
+    return not check["full_stable"] or not abs(check["gap"]) <= GAP_RTOL
+
+
+def polish_on_full(problem, channels, F: np.ndarray, *, min_decay: float, constraint=None,
+                   solver_options=None, progress=None, max_homotopy_steps: int = 40):
+    """The polish NLP on the full realised loop, warm-started from ``F`` (when stable
+    there; otherwise the NLP's default start); its
+    :class:`~fsf_opt.optimise.nlp.OutputFeedbackResult`."""
+    from fsf_opt.optimise.nlp import design_output_feedback
+
+    loop = balanced_loop(problem, tuple(channels))
+    return design_output_feedback(
+        loop.A, loop.B, loop.C, **loop.kwargs(), F0=F, min_decay=min_decay,
+        constraint=constraint, solver_options=solver_options, progress=progress,
+        raise_on_failure=False, max_homotopy_steps=max_homotopy_steps)

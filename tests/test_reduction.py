@@ -1,0 +1,63 @@
+"""The checked modal reduction of the NLP polish and the modal J_lqr bracket (fast)."""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from fsf_opt.model.problem import load_problem
+from fsf_opt.optimise import _reduction
+from fsf_opt.optimise.support import design_on_support
+from fsf_opt.realised.evaluate import lqr_bound
+
+ORDERS = (Fraction(0), Fraction(1, 2), Fraction(1), Fraction(3, 2))
+
+
+@pytest.mark.parametrize("name", ["two_dof", "two_dof_viscoelastic", "abe_beam"])
+def test_small_problems_are_not_reduced(name):
+    """No plant mode of the small problems lies above the cut: their polish runs on the
+    full model exactly as before (identical J/J_lqr)."""
+    assert _reduction.reduction_cut(load_problem(name)) is None
+
+
+def test_check_catches_an_unstable_truncation(monkeypatch):
+    """two_dof cut between its modes (2.83 and 4 rad/s): the reduced model has one mode.
+    The reduced gain is evaluated on the full loop, the gap is reported, and the failing
+    check triggers the warm-started polish on the full model, whose result is reported."""
+    p = load_problem("two_dof")
+    monkeypatch.setattr(_reduction, "reduction_cut", lambda problem, cutoff=None: 3.0)
+    J_lqr = lqr_bound(p)
+    d = design_on_support(p, ("w1",), ORDERS, min_decay=0.0, min_ideal_margin=None,
+                          J_lqr=J_lqr)
+    red = d.reduction
+    assert red is not None and red["applied"] and red["modes_truncated"] == 1
+    assert red["states_full"] == red["states_reduced"] + 2
+    # the undamped second mode is not controlled by the one-mode design: not acceptable
+    assert _reduction.needs_full_polish(red)
+    assert red["full_polish"]
+    assert "gap" in red and "J_full_error" in red
+    full = design_on_support(p, ("w1",), ORDERS, min_decay=0.0, min_ideal_margin=None,
+                             J_lqr=J_lqr, reduce=False)
+    assert d.max_real_eig < 0
+    assert d.ratio == pytest.approx(full.ratio, rel=1e-5)
+    assert d.ratio >= 1.0
+
+
+def test_check_on_full_flags_instability(monkeypatch):
+    """A gain that destabilises the full loop is reported unstable with an infinite gap."""
+    p = load_problem("two_dof")
+    from fsf_opt.optimise.selection import group_channels
+
+    ch = group_channels(("w1",), (Fraction(1),))
+    F = np.array([[-50.0], [0.0]])          # negative rate feedback: unstable
+    chk = _reduction.check_on_full(p, ch, F, 1.0, cut=3.0, n_reduced=2, J_lqr=1.0)
+    assert not chk["full_stable"]
+    assert _reduction.needs_full_polish(chk)
+
+
+def test_reduced_gap_tolerance():
+    ok = {"full_stable": True, "gap": 0.5 * _reduction.GAP_RTOL}
+    assert not _reduction.needs_full_polish(ok)
+    assert _reduction.needs_full_polish(dict(ok, gap=2 * _reduction.GAP_RTOL))
