@@ -61,3 +61,37 @@ def test_reduced_gap_tolerance():
     ok = {"full_stable": True, "gap": 0.5 * _reduction.GAP_RTOL}
     assert not _reduction.needs_full_polish(ok)
     assert _reduction.needs_full_polish(dict(ok, gap=2 * _reduction.GAP_RTOL))
+
+
+@pytest.mark.parametrize("first_modes", [8, 16, 42])
+def test_modal_lqr_bracket_contains_the_care_value(first_modes):
+    """The modal bracket (CARE on the lowest modes, Gramians for the rest, Riccati-residual
+    proof) contains the full-CARE J_lqr at every truncation: J_low is a valid lower bound."""
+    from fsf_opt.model.problem import initial_covariance
+    from fsf_opt.realised.evaluate import lqr_plant
+    from fsf_opt.realised.lqr_modal import modal_lqr_bracket
+    from fsf_opt.realised.plant import realised_plant
+
+    p = load_problem("cantilever_beam:20")
+    pl = realised_plant(p)
+    Q, X0 = pl.weight(p.Q), pl.covariance(initial_covariance(p))
+    dense = lqr_plant(p)
+    assert dense.bracket is None                    # small plant: the full CARE
+    b = modal_lqr_bracket(pl.A, pl.B, Q, np.atleast_2d(p.R), X0, pl.N,
+                          first_modes=first_modes, rtol=np.inf)
+    assert b["J_low"] <= dense.J + dense.J_error
+    assert b["J_up"] >= dense.J - dense.J_error
+    if first_modes == pl.N:
+        assert (b["J_up"] - b["J_low"]) / dense.J < 1e-6
+
+
+def test_modal_lqr_bracket_refuses_undamped_modes():
+    from fsf_opt.model.problem import initial_covariance
+    from fsf_opt.realised.lqr_modal import modal_lqr_bracket
+    from fsf_opt.realised.plant import realised_plant
+
+    p = load_problem("abe_beam")
+    pl = realised_plant(p)
+    with pytest.raises(ValueError, match="damped"):
+        modal_lqr_bracket(pl.A, pl.B, pl.weight(p.Q), np.atleast_2d(p.R),
+                          pl.covariance(initial_covariance(p)), pl.N, first_modes=4)

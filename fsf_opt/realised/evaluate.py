@@ -68,13 +68,35 @@ def lqr_plant(problem: Problem):
     from fsf_opt.thesis.lqr import newton_start
 
     plant = realised_plant(problem)
-    cost = lqr_cost(plant.A, plant.B, plant.weight(problem.Q), problem.R,
-                    plant.covariance(initial_covariance(problem)),
-                    G0=newton_start(plant.A, plant.B, plant.N))
+    Q, X0 = plant.weight(problem.Q), plant.covariance(initial_covariance(problem))
+    cost = _modal_lqr(plant, Q, problem.R, X0)
+    if cost is None:
+        cost = lqr_cost(plant.A, plant.B, Q, problem.R, X0,
+                        G0=newton_start(plant.A, plant.B, plant.N))
     if len(_LQR_CACHE) >= _LQR_CACHE_SIZE:
         _LQR_CACHE.clear()
     _LQR_CACHE[id(problem)] = (problem, cost)
     return cost
+
+
+def _modal_lqr(plant: Plant, Q, R, X0):
+    """From :data:`~fsf_opt.realised.lqr_modal.MODAL_LQR_STATES` plant states on (no
+    viscoelastic states): the rigorous bracket of :mod:`fsf_opt.realised.lqr_modal`, as an
+    ``LqrCost`` with ``J`` its lower end and ``J_error`` its width; ``None`` when it does
+    not apply (then the full CARE is solved)."""
+    from fsf_opt.realised.lqr_cost import LqrCost
+    from fsf_opt.realised.lqr_modal import MODAL_LQR_STATES, modal_lqr_bracket
+
+    if plant.n < MODAL_LQR_STATES or plant.n_visco:
+        return None
+    try:
+        b = modal_lqr_bracket(plant.A, plant.B, Q, np.atleast_2d(R), X0, plant.N)
+    except ValueError:
+        return None
+    K = np.linalg.solve(np.atleast_2d(R), plant.B.T @ b["S"])
+    return LqrCost(J=b["J_low"], S=b["S"], K=K, max_real_eig=np.nan,
+                   residual=b["rounds"][-1]["mu_lo"], J_error=b["J_up"] - b["J_low"],
+                   bracket={k: v for k, v in b.items() if k != "S"})
 
 
 def lqr_bound(problem: Problem) -> float:
@@ -113,7 +135,8 @@ def loop_lqr(plant_lqr, n: int, scale: np.ndarray | None = None):
         S = S * scale[:, None] * scale[None, :]
         K = K * scale[None, :]
     return LqrCost(J=plant_lqr.J, S=S, K=K, max_real_eig=plant_lqr.max_real_eig,
-                   residual=plant_lqr.residual, J_error=plant_lqr.J_error)
+                   residual=plant_lqr.residual, J_error=plant_lqr.J_error,
+                   bracket=plant_lqr.bracket)
 
 
 def objective(problem: Problem, design: Design) -> dict:

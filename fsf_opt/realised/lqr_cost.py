@@ -45,6 +45,10 @@ class LqrCost:
         Relative CARE residual.
     J_error : float
         Computed bound on ``|J_lqr,true - J|`` (:func:`_lqr_index`).
+    bracket : dict, optional
+        For a large modal plant (:mod:`fsf_opt.realised.lqr_modal`): the rigorous bracket
+        ``J_low <= J_lqr <= J_up`` (``J = J_low``, ``J_error = J_up - J_low``), its
+        retained modes and rounds; ``None`` when ``S`` is the full CARE solution.
     """
 
     J: float
@@ -53,6 +57,7 @@ class LqrCost:
     max_real_eig: float
     residual: float
     J_error: float = np.nan
+    bracket: dict | None = None
 
 
 def lqr_cost(A: object, B: object, Q: object, R: object, X0: object, *,
