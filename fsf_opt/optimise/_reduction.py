@@ -6,8 +6,9 @@ truncated (a Galerkin projection in modal coordinates, the same cut as the scree
 :mod:`fsf_opt.optimise.selection`; none on two_dof, two_dof_viscoelastic, abe_beam, so
 those designs are unchanged).  The truncation is never trusted: the gain of the reduced
 model is evaluated on the FULL realised loop (:func:`check_on_full`: ``J`` with its
-error bound, stability), the gap ``J_full / J_reduced - 1`` is recorded in the
-design's ``info["reduction"]``, and if the full loop is unstable or the gap exceeds
+error bound, stability), the gaps (``J_full / J_reduced - 1`` and the same for
+``J / J_lqr``) are recorded in the
+design's ``info["reduction"]``, and if the full loop is unstable or the ``J / J_lqr`` gap exceeds
 :data:`GAP_RTOL` the polish is repeated on the full model, warm-started from the
 reduced gain (:func:`polish_on_full`).  The figures the design reports (``J``,
 ``J/J_lqr``, ``max Re eig``) are always those of the full loop; the ideal fractional
@@ -24,7 +25,8 @@ __all__ = ["GAP_RTOL", "REDUCTION_CUTOFF", "check_on_full", "polish_on_full", "r
 
 #: Plant modes above this multiple of the band's upper edge are left out of the polish.
 REDUCTION_CUTOFF = SCREEN_MODE_CUTOFF
-#: Largest accepted ``J_full / J_reduced - 1`` before the polish is redone on the full model.
+#: Largest accepted figure-of-merit gap (:func:`check_on_full`); above it the polish is
+#: redone on the full model.
 GAP_RTOL = 1e-3
 
 
@@ -41,9 +43,11 @@ def reduction_cut(problem, cutoff: float | None = REDUCTION_CUTOFF) -> float | N
 
 
 def check_on_full(problem, channels, F: np.ndarray, J_reduced: float, *, cut: float,
-                  n_reduced: int, J_lqr: float) -> dict:
+                  n_reduced: int, J_lqr: float, ratio_reduced: float | None = None) -> dict:
     """The reduced-model gain ``F`` on the full realised loop: ``J`` with its error bound,
-    stability, and the gap ``J_full / J_reduced - 1`` (``info["reduction"]``)."""
+    stability, the gap ``J_full / J_reduced - 1`` (which includes the truncated modes'
+    own share of ``J``) and the figure-of-merit gap ``(J_full / J_lqr) / (J_reduced /
+    J_lqr,reduced) - 1`` (``info["reduction"]``; the full polish is judged on the latter)."""
     from fsf_opt.realised.evaluate import realised_loop
     from fsf_opt.realised.performance import closed_loop_cost
 
@@ -55,13 +59,18 @@ def check_on_full(problem, channels, F: np.ndarray, J_reduced: float, *, cut: fl
             "modes_truncated": int((loop.A.shape[0] - n_reduced) // 2),
             "J_reduced": float(J_reduced), "J_full": J, "J_full_error": float(cost.J_error),
             "gap": (J / J_reduced - 1.0) if np.isfinite(J) else np.inf,
-            "ratio_full": J / J_lqr, "full_stable": bool(cost.stable),
+            "ratio_full": J / J_lqr, "ratio_reduced": ratio_reduced,
+            "ratio_gap": (J / J_lqr / ratio_reduced - 1.0) if ratio_reduced else None,
+            "full_stable": bool(cost.stable),
             "full_max_real_eig": float(cost.max_real_eig), "full_polish": False}
 
 
 def needs_full_polish(check: dict) -> bool:
-    """Whether the reduced gain fails the full-model check (unstable or gap too large)."""
-    return not check["full_stable"] or not abs(check["gap"]) <= GAP_RTOL
+    """Whether the reduced gain fails the full-model check: unstable, or the figure-of-merit
+    gap (the ``J`` gap when that is not known) above :data:`GAP_RTOL`."""
+    gap = check.get("ratio_gap")
+    gap = check["gap"] if gap is None else gap
+    return not check["full_stable"] or not abs(gap) <= GAP_RTOL
 
 
 def polish_on_full(problem, channels, F: np.ndarray, *, min_decay: float, constraint=None,

@@ -193,12 +193,13 @@ def _checked(problem, channels, F, res, cut, n_reduced, J_lqr, con, opts, min_de
     from fsf_opt.optimise._reduction import check_on_full, needs_full_polish, polish_on_full
 
     check = check_on_full(problem, channels, F, float(res.J), cut=cut, n_reduced=n_reduced,
-                          J_lqr=J_lqr)
+                          J_lqr=J_lqr, ratio_reduced=float(res.ratio))
     check["J_final"], check["max_real_eig_final"] = check["J_full"], check["full_max_real_eig"]
     if say:
         say(f"nlp {label}: reduced model ({check['states_reduced']} of "
             f"{check['states_full']} states): full-model J/J_lqr = {check['ratio_full']:.8f}, "
-            f"gap {check['gap']:.2e}, full loop {'stable' if check['full_stable'] else 'UNSTABLE'}")
+            f"J/J_lqr gap {check['ratio_gap']:.2e}, full loop "
+            f"{'stable' if check['full_stable'] else 'UNSTABLE'}")
     if not needs_full_polish(check):
         return F, res, check
     res = polish_on_full(problem, channels, F, min_decay=min_decay, constraint=con,
