@@ -33,6 +33,8 @@ def test_scale_point_small_beam():
     assert row["dof"] == 10 and row["ideal_states"] == 40
     assert row["ideal"] in ("certified", "unstable", "inconclusive")
     assert {"design_s", "certify_s", "objective_s"} <= set(row)
+    assert {"nlp_s", "nlp_cpu_s", "design_cpu_s", "certify_cpu_s"} <= set(row)
+    assert row["nlp_ratio"] >= 1.0
 
 
 def test_cli_scale(tmp_path, capsys):

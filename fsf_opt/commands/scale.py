@@ -4,9 +4,12 @@ For each family size the thesis transform is designed (``design_s``), its
 realised-loop index is evaluated (``objective_s``: the Lyapunov equation of the
 design and the CARE of the ``J_lqr`` bound, skipped above
 :data:`MAX_REALISED_STATES`), and its ideal loop is certified on the full model
-(``certify_s``).  The empirical growth exponent ``k`` of ``t ~ n^k`` (``n`` the
-ideal-loop state dimension) is fitted by least squares on the log-log points
-above 0.05 s.
+(``certify_s``); up to :data:`MAX_NLP_DOF` DOFs the NLP design
+(``fsf-opt design --method nlp``, ``nlp_s``) is run as well.  Every stage has its wall
+time (``*_s``) and its CPU time (``*_cpu_s``, ``time.process_time``: on a shared
+machine the wall time measures the neighbours).  The empirical growth exponent ``k``
+of ``t ~ n^k`` (``n`` the ideal-loop state dimension) is fitted by least squares on the
+log-log points above 0.05 s.
 """
 
 from __future__ import annotations
@@ -25,7 +28,20 @@ FAMILIES = {"cantilever_beam": (10, 20, 40, 80, 120, 200),
             "pad_chain": (5, 10, 20, 40, 80, 160, 320, 500)}
 #: Above this many realised-loop states the index evaluation is skipped (CARE cost).
 MAX_REALISED_STATES = 700
-STAGES = ("design_s", "objective_s", "certify_s")
+#: Largest model (DOFs) on which the NLP design is timed: cantilever_beam:50 (102 DOFs)
+#: costs about 1 CPU minute, and the time grows roughly with the square of the states.
+MAX_NLP_DOF = 110
+STAGES = ("design_s", "objective_s", "certify_s", "nlp_s")
+CPU_STAGES = tuple(st[:-2] + "_cpu_s" for st in STAGES)
+
+
+def _timed(row: dict, stage: str, fn):
+    """``fn()``, with its wall and CPU seconds in ``row[stage]``, ``row[stage_cpu]``."""
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    row[stage] = time.perf_counter() - t0
+    row[stage[:-2] + "_cpu_s"] = time.process_time() - c0
+    return out
 
 
 def scale_point(family: str, size: int) -> dict:
@@ -37,21 +53,20 @@ def scale_point(family: str, size: int) -> dict:
 
     p = load_problem(f"{family}:{size}")
     row: dict = {"family": family, "size": size, "dof": p.structure.n_dof}
-    t0 = time.perf_counter()
-    design = transform_baseline(p).design
-    row["design_s"] = time.perf_counter() - t0
+    design = _timed(row, "design_s", lambda: transform_baseline(p).design)
     n_real = realised_loop(p, design.channels).A.shape[0]
     row["realised_states"] = n_real
     if n_real <= MAX_REALISED_STATES:
-        t0 = time.perf_counter()
-        row["ratio"] = objective(p, design)["ratio"]
-        row["objective_s"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
-    cert = certify_design(p, design, loop="ideal")
-    row["certify_s"] = time.perf_counter() - t0
+        row["ratio"] = _timed(row, "objective_s", lambda: objective(p, design))["ratio"]
+    cert = _timed(row, "certify_s", lambda: certify_design(p, design, loop="ideal"))
     row["ideal_states"] = int(cert.loops["ideal"].eigenvalues.size)
     row["ideal"] = cert.verdict
     row["method"] = cert.loops["ideal"].method
+    if p.structure.n_dof <= MAX_NLP_DOF:
+        from fsf_opt.optimise.design_search import optimise_design
+
+        nlp = _timed(row, "nlp_s", lambda: optimise_design(p))
+        row["nlp_ratio"] = nlp.info["ratio"]
     return row
 
 
@@ -69,7 +84,7 @@ def _fit(rows: list[dict], family: str, stage: str) -> float | None:
     same method as the largest one (small loops use the generic SDP, large ones the modal
     blocks: mixing them would fit two algorithms)."""
     rs = [r for r in rows if r["family"] == family and r.get(stage) is not None]
-    if stage == "certify_s" and rs:
+    if stage.startswith("certify") and rs:
         rs = [r for r in rs if r.get("method") == rs[-1].get("method")]
     return growth_exponent([r["ideal_states"] for r in rs], [r[stage] for r in rs])
 
@@ -83,7 +98,7 @@ def _plot(rows: list[dict]) -> bytes:
     fig = Figure(figsize=(8, 4.5), dpi=110)
     FigureCanvasAgg(fig)
     ax = fig.subplots()
-    styles = {"design_s": "o-", "objective_s": "s--", "certify_s": "^-"}
+    styles = {"design_s": "o-", "objective_s": "s--", "certify_s": "^-", "nlp_s": "d-"}
     for fam in dict.fromkeys(r["family"] for r in rows):
         rs = [r for r in rows if r["family"] == fam]
         for st in STAGES:
@@ -92,7 +107,7 @@ def _plot(rows: list[dict]) -> bytes:
                 ax.loglog(*zip(*pts, strict=True), styles[st], label=f"{fam}: {st[:-2]}")
     ax.set_xlabel("ideal-loop states (2 n N)")
     ax.set_ylabel("wall time (s)")
-    ax.set_title("fsf-opt scale: thesis transform design, index, ideal-loop certificate")
+    ax.set_title("fsf-opt scale: transform design, index, ideal certificate, NLP design")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7)
     fig.tight_layout()
@@ -121,16 +136,19 @@ def run_scale(args: argparse.Namespace) -> int:
         except FsfError as exc:
             rows.append({"family": f, "size": n, "note": f"failed: {exc}"})
         bar.step(f"{f}:{n}")
-    fits = {f: {st: _fit(rows, f, st) for st in STAGES} for f in fams}
+    fits = {f: {st: _fit(rows, f, st) for st in STAGES + CPU_STAGES} for f in fams}
     out = Path(args.out)
-    lines = ["| family | size | DOF | ideal states | realised states | design (s) | index (s) | "
-             "certify (s) | ideal verdict | decided by |", "|" + "---|" * 10]
+    lines = ["| family | size | DOF | ideal states | realised states | design (s, cpu) | "
+             "index (s, cpu) | certify (s, cpu) | nlp (s, cpu) | nlp J/J_lqr | ideal verdict | "
+             "decided by |", "|" + "---|" * 12]
     for r in rows:
         lines.append("| " + " | ".join(str(x) for x in (
             r["family"], r["size"], r.get("dof", ""), r.get("ideal_states", ""),
-            r.get("realised_states", ""), _t(r.get("design_s")), _t(r.get("objective_s")),
-            _t(r.get("certify_s")), r.get("ideal", r.get("note", "")), r.get("method", ""))) + " |")
-    lines += ["", "Empirical growth exponents k (t ~ n^k, n = ideal-loop states):", ""]
+            r.get("realised_states", ""), *(_tc(r, st) for st in STAGES),
+            _t(r.get("nlp_ratio")), r.get("ideal", r.get("note", "")),
+            r.get("method", ""))) + " |")
+    lines += ["", "Empirical growth exponents k (t ~ n^k, n = ideal-loop states; wall and CPU; "
+              f"nlp only up to {MAX_NLP_DOF} DOFs):", ""]
     for f, d in fits.items():
         lines.append(f"- {f}: " + ", ".join(f"{st[:-2]} {_k(k)}" for st, k in d.items()))
     text = "\n".join(lines) + "\n"
@@ -140,6 +158,11 @@ def run_scale(args: argparse.Namespace) -> int:
     print(text)
     print(f"wrote {out / 'scale.md'}, scale.json, scale.png")
     return 0
+
+
+def _tc(r: dict, stage: str) -> str:
+    w, c = r.get(stage), r.get(stage[:-2] + "_cpu_s")
+    return "" if w is None else f"{w:.3g}, {c:.3g}"
 
 
 def _t(v) -> str:
