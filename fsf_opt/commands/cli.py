@@ -107,7 +107,8 @@ def build_parser() -> argparse.ArgumentParser:
     sp.set_defaults(func=_cmd_figure2)
     sp = sub.add_parser("design", help="design a gain for a problem, write design.json")
     sp.add_argument("problem", help="shipped problem name or path to a .toml file")
-    sp.add_argument("--method", default="nlp", choices=["lqr", "reduced", "transform", "nlp"])
+    sp.add_argument("--method", default="nlp",
+                    choices=["lqr", "reduced", "transform", "nlp", "nlp-robust"])
     sp.add_argument("--out", default=None, help="output directory (default: ./out/PROBLEM-METHOD)")
     sp.add_argument("--budget", type=int, default=None, help="number of sensor DOFs (nlp)")
     sp.add_argument("--min-margin", type=float, default=0.0,
@@ -116,6 +117,14 @@ def build_parser() -> argparse.ArgumentParser:
                     help="minimum ideal-loop angular margin, rad (nlp; default 1e-7)")
     sp.add_argument("--validate", action="store_true",
                     help="nlp: also enumerate every sensor subset and report the gap")
+    sp.add_argument("--robust", type=_robust_pct, nargs="?", const="problem", default=None,
+                    metavar="PCT",
+                    help="nlp: robust design (damping floor on scenarios of the problem's "
+                         "[uncertainty] box, or of +-PCT %% on M, K, K_V, until the box "
+                         "certificate passes)")
+    sp.add_argument("--min-damping", type=float, default=None, metavar="ZETA",
+                    help="with --robust: required damping ratio (default: [uncertainty] "
+                         "min_damping, else 1e-4)")
     sp.add_argument("--band", default=None, metavar="LOW,HIGH|auto",
                     help="Oustaloup band in rad/s instead of the problem file's; auto: a "
                          "decade below the first to a decade above the highest FE mode "

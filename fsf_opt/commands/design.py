@@ -7,6 +7,7 @@ import math
 import sys
 from pathlib import Path
 
+from fsf_opt._errors import InputError
 from fsf_opt._io import check_output_dir, json_bytes, write_artefacts
 from fsf_opt.commands._checks import check_float, check_int, check_scheduler
 from fsf_opt.fractional.design import Design
@@ -32,6 +33,7 @@ def check_design_options(args: argparse.Namespace) -> None:
     check_float(args.min_ideal_margin, "--min-ideal-margin", high=math.pi)
     check_scheduler(args.scheduler)
     check_realisation_options(args)
+    check_robust_options(args)
     if args.out:
         check_output_dir(args.out)
 
@@ -45,6 +47,28 @@ def check_realisation_options(args: argparse.Namespace) -> None:
     check_int(getattr(args, "sections", None), "--sections", 1, MAX_SECTIONS)
 
 
+def check_robust_options(args: argparse.Namespace) -> None:
+    """``--robust`` only with the NLP; ``--robust PCT`` in ``[0, 100)``; ``--min-damping``."""
+    robust = getattr(args, "robust", None)
+    if robust is None and args.method != "nlp-robust":
+        if getattr(args, "min_damping", None) is not None:
+            raise InputError("`--min-damping` needs `--robust` (the robust design)")
+        return
+    if args.method not in ("nlp", "nlp-robust"):
+        raise InputError(f"`--robust` needs `--method nlp`; got `--method {args.method}`")
+    if robust not in (None, "problem"):
+        from fsf_opt.model.perturb import check_percentage
+
+        check_percentage(robust)
+    md = getattr(args, "min_damping", None)
+    if md is not None:
+        check_float(md, "--min-damping", high=1.0)
+        if not 0 <= md < 1:
+            raise InputError(f"`--min-damping` must be a damping ratio in [0, 1); got {md!r}")
+    args.method = "nlp-robust"
+    args.robust = "problem" if robust is None else robust
+
+
 def run_design(args: argparse.Namespace) -> int:
     """CLI handler: returns 0 on success (errors propagate as FsfError)."""
     check_design_options(args)
@@ -54,9 +78,20 @@ def run_design(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else check_output_dir(default_out(problem.name,
                                                                        args.method))
     progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
-    design = make_design(problem, args.method, budget=args.budget,
-                         min_decay=args.min_margin, min_ideal_margin=args.min_ideal_margin,
-                         validate=args.validate, scheduler=args.scheduler, progress=progress)
+    if args.method == "nlp-robust":
+        from fsf_opt.commands.robust_design import make_robust_design, resolve_box
+
+        resolve_box(problem, args.robust)  # bad input before anything is computed
+        design = make_robust_design(problem, args.robust, budget=args.budget,
+                                    min_decay=args.min_margin,
+                                    min_ideal_margin=args.min_ideal_margin,
+                                    min_damping=args.min_damping, scheduler=args.scheduler,
+                                    progress=progress)
+    else:
+        design = make_design(problem, args.method, budget=args.budget,
+                             min_decay=args.min_margin, min_ideal_margin=args.min_ideal_margin,
+                             validate=args.validate, scheduler=args.scheduler,
+                             progress=progress)
     design = design.with_(info=dict(design.info, verification=verification_summary(problem,
                                                                                    design)))
     realisations = compare_realisations(shipped, design, own=problem)
@@ -79,6 +114,8 @@ def run_design(args: argparse.Namespace) -> int:
         print("  J/J_lqr across realisations:")
         for line in format_realisations(realisations):
             print(line)
+    for line in robust_lines(design):
+        print(line)
     val = design.info.get("validation")
     if isinstance(val, dict) and val.get("gap") is not None:
         print(f"  exhaustive enumeration: gap J_selected/J_best - 1 = {val['gap']:.3g}")
@@ -95,3 +132,20 @@ def verification_summary(problem: Problem, design: Design) -> dict:
     return {name: {"verdict": c.verdict, "margin_rad": c.margin_rad, "method": c.method,
                    "unstable_modes": len(cert.unstable_modes.get(name, []))}
             for name, c in cert.loops.items()}
+
+
+def robust_lines(design: Design) -> list[str]:
+    """The price of robustness and the robust verdict of an ``nlp-robust`` design."""
+    rob = design.info.get("robust")
+    if not isinstance(rob, dict):
+        return []
+    pr = rob["price"]
+    box = ", ".join(f"{k} in [{a:.4g}, {b:.4g}]" for k, (a, b) in rob["box"].items())
+    lines = [f"  price of robustness: J/J_lqr = {pr['robust_ratio']:.6g} (robust) vs "
+             f"{pr['nominal_ratio']:.6g} (nominal), +{100 * pr['increase']:.3g} %",
+             f"  robust over the box ({box}; damping floor {rob['floor']:.3g}): "
+             f"{str(rob['verdict']).upper()} after {len(rob['rounds'])} round(s), "
+             f"{len(rob['scenarios'])} scenarios ({rob['cpu_s']:.1f} CPU s)"]
+    for name, v in (rob.get("certificate") or {}).get("loops", {}).items():
+        lines.append(f"    {name} loop: {v['verdict']} ({v.get('reason', '')})")
+    return lines

@@ -25,7 +25,7 @@ from fsf_opt.fractional.expanded import Channel, channels_from, expand
 from fsf_opt.model.orders import format_order, parse_order
 from fsf_opt.model.problem import Problem
 
-METHODS = ("lqr", "reduced", "transform", "nlp", "user")
+METHODS = ("lqr", "reduced", "transform", "nlp", "nlp-robust", "user")
 #: Largest accepted gain entry in a design file: beyond it the closed-loop matrices
 #: overflow in double precision (and no physical actuator follows such a gain).
 MAX_GAIN = 1e12

@@ -18,14 +18,26 @@ from fsf_opt.model.problem import Problem
 def make_design(problem: Problem, method: str, *, budget: int | None = None,
                 min_decay: float = 0.0, min_ideal_margin: float | None = None,
                 validate: bool = False, scheduler: str | None = None,
-                progress=None) -> Design:
-    """Design with ``method`` (``lqr``, ``reduced``, ``transform`` or ``nlp``), with the
-    closed-loop objective on the realised loop filled in."""
+                progress=None, **robust) -> Design:
+    """Design with ``method`` (``lqr``, ``reduced``, ``transform``, ``nlp`` or
+    ``nlp-robust``), with the closed-loop objective on the realised loop filled in.
+
+    ``nlp-robust`` takes the keywords of
+    :func:`fsf_opt.optimise.robust_design.robust_optimise` (``nominal``,
+    ``uncertainty``, ``floor``, ``certificate``, ...); the command layer supplies the
+    certificate (:mod:`fsf_opt.commands.robust_design`)."""
     from fsf_opt.thesis.baseline import BASELINES
 
     t0 = time.perf_counter()
     if method in BASELINES:
         design = BASELINES[method](problem).design
+    elif method == "nlp-robust":
+        from fsf_opt.optimise.robust_design import robust_optimise
+
+        nominal = robust.pop("nominal")
+        design = robust_optimise(problem, robust.pop("uncertainty"), nominal,
+                                 min_decay=min_decay, progress=progress, **robust)
+        t0 -= float(nominal.solver.get("total_wall_s", 0.0))
     else:
         from fsf_opt.optimise.design_search import optimise_design
 

@@ -1,0 +1,134 @@
+"""The robust design's cutting-plane loop with the certificate (``design --robust``).
+
+:func:`fsf_opt.optimise.robust_design.robust_optimise` re-solves the scenario NLP
+until a certificate passes; the optimiser may not import :mod:`verification`, so the
+certificate is built here and handed in as a callable (:func:`box_check`):
+
+1. **refutation first** (cheap): the worst-case local search of the certificate
+   (:func:`verification._worst_case.worst_case`) on every loop over the box, and the
+   eigen test of the truth model at its nominal point; a point below the damping floor
+   is returned at once as a new scenario;
+2. otherwise the **box certificate**
+   (:func:`verification._robust_cert.robust_certificate`, within ``max_cpu`` CPU
+   seconds per loop, truth model included): ``robust`` ends the loop; the worst
+   points of ``marginal`` / ``not robust`` loops become scenarios; ``inconclusive``
+   without a point ends it with that verdict.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from fsf_opt._errors import InputError
+from fsf_opt.fractional.design import Design
+from fsf_opt.model.uncertainty import Uncertainty, scaling_box
+
+#: CPU seconds per loop of the box certificate inside the design loop.
+DESIGN_CERT_CPU = 30.0
+
+
+def resolve_box(problem, robust) -> tuple[Uncertainty, bool]:
+    """``(box, truth)`` of ``--robust`` (``"problem"``: the file's ``[uncertainty]``,
+    truth model included; a number: ``+-PCT %`` on ``M``, ``K``, ``K_V``).
+
+    Raises
+    ------
+    InputError
+        ``--robust`` without a percentage on a problem without ``[uncertainty]``.
+    """
+    if robust == "problem":
+        unc = problem.uncertainty
+        if unc is None or not unc.parameters:
+            raise InputError(f"`--robust` without a percentage needs an [uncertainty] box in "
+                             f"problem {problem.name!r}; give `--robust PCT` instead")
+        return unc, unc.truth is not None
+    from fsf_opt.model.perturb import check_percentage
+
+    check_percentage(robust)
+    return scaling_box(problem.structure, float(robust)), False
+
+
+def damping_floor(problem, min_damping: float | None = None) -> float:
+    """``--min-damping``, else ``[uncertainty] min_damping``, else the default floor."""
+    from verification.design import _floor
+
+    return _floor(problem, min_damping)
+
+
+def _worst_points(problem, design, unc, loop, floor, seed) -> list[np.ndarray]:
+    from verification._affine_loop import loops_for
+    from verification._robust_box import required_angle
+    from verification._worst_case import worst_case
+
+    out = []
+    for al in loops_for(problem, design, unc, loop).values():
+        gap = required_angle(al.kind, al.order, floor) - required_angle(al.kind, al.order, 0.0)
+        wc = worst_case(al, *unc.box(), seed=seed)
+        if wc.margin_rad < gap:
+            out.append(np.array(wc.q))
+    return out
+
+
+def box_check(problem, unc: Uncertainty, *, floor: float, loop: str = "both",
+              truth: bool = True, max_cpu: float = DESIGN_CERT_CPU, seed: int = 0,
+              progress=None):
+    """The certificate callable of
+    :func:`~fsf_opt.optimise.robust_design.robust_optimise` (module docstring)."""
+    from fsf_opt.optimise.robust_design import truth_scenario
+    from fsf_opt.optimise.scenarios import scenario_loops
+    from verification._robust_cert import robust_certificate
+
+    say = progress or (lambda _msg: None)
+
+    def check(design: Design, scenarios: list) -> dict:
+        points = _worst_points(problem, design, unc, loop, floor, seed)
+        tpts: list = []
+        if truth:
+            t = truth_scenario(problem, design.channels)
+            worst = min(lp.margin(design.gain) for lp in scenario_loops(
+                t.problem, t.channels, floor, loop=loop))
+            if worst < 0:
+                tpts.append(None)
+        if points or tpts:
+            say(f"nlp robust: floor missed at {len(points)} box point(s)"
+                + (" and on the truth model" if tpts else "") + " (worst-case search)")
+            return {"verdict": "floor missed (worst-case search)", "points": points,
+                    "truth_points": tpts}
+        say("nlp robust: worst-case search finds no point below the floor; box certificate")
+        rob = robust_certificate(problem, design, unc, loop, floor=floor, max_cpu=max_cpu,
+                                 truth=truth, seed=seed)
+        pts, tpts = [], []
+        for name, v in rob["loops"].items():
+            if v["verdict"] in ("not robust", "marginal"):
+                q = np.array(list(v["worst_point"].values()), dtype=float)
+                (tpts if name.startswith("truth") else pts).append(q)
+        return {"verdict": rob["verdict"], "points": pts, "truth_points": tpts,
+                "loops": {k: summary(v) for k, v in rob["loops"].items()}}
+    return check
+
+
+def summary(v: dict) -> dict:
+    """The short record of one loop's robust verdict (for ``design.json``)."""
+    keys = ("verdict", "reason", "cpu_s", "worst_point", "worst_damping", "proved_damping",
+            "boxes", "n_remaining")
+    return {k: v.get(k) for k in keys if k in v}
+
+
+def make_robust_design(problem, robust="problem", *, budget=None, min_decay: float = 0.0,
+                       min_ideal_margin=None, min_damping=None, loop: str = "both",
+                       max_cpu: float = DESIGN_CERT_CPU, max_rounds: int = 6,
+                       scheduler=None, progress=None) -> Design:
+    """The nominal NLP design, then the robust cutting-plane design from it, with the
+    objective on the realised loop filled in (:func:`fsf_opt.optimise.methods.make_design`)."""
+    from fsf_opt.optimise.methods import make_design
+
+    unc, truth = resolve_box(problem, robust)
+    floor = damping_floor(problem, min_damping)
+    nominal = make_design(problem, "nlp", budget=budget, min_decay=min_decay,
+                          min_ideal_margin=min_ideal_margin, scheduler=scheduler,
+                          progress=progress)
+    check = box_check(problem, unc, floor=floor, loop=loop, truth=truth, max_cpu=max_cpu,
+                      progress=progress)
+    return make_design(problem, "nlp-robust", nominal=nominal, uncertainty=unc, floor=floor,
+                       certificate=check, max_rounds=max_rounds, min_decay=min_decay,
+                       progress=progress)
