@@ -28,14 +28,21 @@ from fsf_opt.commands._checks import check_scheduler
 from fsf_opt.commands._progress import ProgressBar
 
 DEFAULT_PROBLEMS = ("two_dof", "two_dof_viscoelastic", "abe_beam")
-METHODS = ("lqr", "reduced", "transform", "nlp")
+METHODS = ("lqr", "reduced", "transform", "nlp", "nlp-robust")
 COLUMNS = ("problem", "method", "sensors", "channels", "ratio", "ideal", "ideal_margin_rad",
-           "realised", "realised_decay", "worst_mode", "design_s", "certify_s", "note")
+           "realised", "realised_decay", "worst_mode", "robust", "truth", "design_s",
+           "certify_s", "note")
+#: CPU seconds per loop of the box certificate in a bench row (``robust``, ``truth``).
+BENCH_ROBUST_CPU = 5.0
 
 
 def applicable_methods(problem) -> list[str]:
-    """The methods that apply to a problem (``reduced`` needs ``baseline.reduced_sensors``)."""
-    return [m for m in METHODS if m != "reduced" or problem.baseline.get("reduced_sensors")]
+    """The methods that apply to a problem (``reduced`` needs ``baseline.reduced_sensors``,
+    ``nlp-robust`` an ``[uncertainty]`` box)."""
+    unc = getattr(problem, "uncertainty", None)
+    return [m for m in METHODS
+            if (m != "reduced" or problem.baseline.get("reduced_sensors"))
+            and (m != "nlp-robust" or (unc is not None and bool(unc.parameters)))]
 
 
 def bench_row(problem, method: str, scheduler: str | None = None
@@ -49,8 +56,14 @@ def bench_row(problem, method: str, scheduler: str | None = None
 
     row: dict = {"problem": problem.name, "method": method}
     t0 = time.perf_counter()
+    from fsf_opt.commands.robust_design import make_robust_design, robust_columns
+
     try:
-        design = make_design(problem, method, scheduler=scheduler)
+        if method == "nlp-robust":
+            design = make_robust_design(problem, "problem", scheduler=scheduler,
+                                        max_cpu=BENCH_ROBUST_CPU)
+        else:
+            design = make_design(problem, method, scheduler=scheduler)
     except FsfError as exc:
         row.update(design_s=time.perf_counter() - t0, note=f"design failed: {exc}")
         return row, None
@@ -72,6 +85,8 @@ def bench_row(problem, method: str, scheduler: str | None = None
         design_s=t1 - t0, certify_s=t2 - t1,
         note=_note(design),
     )
+    row.update(robust_columns(problem, design, max_cpu=BENCH_ROBUST_CPU))
+    row["certify_s"] = time.perf_counter() - t1
     row["stable"] = ideal.verdict == "certified" and real.verdict == "certified"
     return row, design
 
@@ -99,9 +114,10 @@ def _fmt(v) -> str:
 def markdown_table(rows: list[dict]) -> str:
     """The comparison table in Markdown."""
     head = ["problem", "method", "sensors", "J/J_lqr", "ideal loop", "margin (rad)",
-            "realised loop", "decay (1/s)", "worst unstable mode", "design (s)", "certify (s)"]
+            "realised loop", "decay (1/s)", "worst unstable mode", "robust", "truth",
+            "design (s)", "certify (s)"]
     keys = ["problem", "method", "sensors", "ratio", "ideal", "ideal_margin_rad", "realised",
-            "realised_decay", "worst_mode", "design_s", "certify_s"]
+            "realised_decay", "worst_mode", "robust", "truth", "design_s", "certify_s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         lines.append("| " + " | ".join(_fmt(r.get(k)) for k in keys) + " |")
@@ -138,7 +154,8 @@ def bench_plot(rows: list[dict]) -> bytes:
     ax = fig.subplots()
     width = 0.8 / max(len(shown), 1)
     floor = 1e-7
-    palette = {"reduced": "tab:orange", "transform": "tab:green", "nlp": "tab:blue"}
+    palette = {"reduced": "tab:orange", "transform": "tab:green", "nlp": "tab:blue",
+               "nlp-robust": "tab:red"}
     spare = iter(["tab:purple", "tab:brown", "tab:olive", "tab:cyan"])
     colors = {m: palette.get(m) or next(spare, "tab:gray") for m in shown}
     for j, m in enumerate(shown):

@@ -132,3 +132,29 @@ def make_robust_design(problem, robust="problem", *, budget=None, min_decay: flo
     return make_design(problem, "nlp-robust", nominal=nominal, uncertainty=unc, floor=floor,
                        certificate=check, max_rounds=max_rounds, min_decay=min_decay,
                        progress=progress)
+
+
+_ORDER = ("not robust", "inconclusive", "marginal", "robust")
+
+
+def robust_columns(problem, design: Design, *, max_cpu: float) -> dict:
+    """The bench columns ``robust`` (box certificate of the ideal and realised loops) and
+    ``truth`` (the same on the truth model): the worse verdict of the loops, or ``"no
+    box"`` / ``"no truth model"``; the certificate is capped at ``max_cpu`` CPU s per loop.
+    An ``nlp-robust`` design's own final certificate is reused."""
+    unc = problem.uncertainty
+    if unc is None or not unc.parameters:
+        return {"robust": "no box", "truth": "no truth model"}
+    own = (design.info.get("robust") or {}).get("certificate", {}).get("loops")
+    if own:
+        loops = own
+    else:
+        from verification._robust_cert import robust_certificate
+
+        floor = damping_floor(problem)
+        loops = robust_certificate(problem, design, unc, "both", floor=floor, max_cpu=max_cpu,
+                                   truth=unc.truth is not None)["loops"]
+    nominal = [v["verdict"] for k, v in loops.items() if not k.startswith("truth")]
+    truth = [v["verdict"] for k, v in loops.items() if k.startswith("truth")]
+    return {"robust": min(nominal, key=_ORDER.index),
+            "truth": min(truth, key=_ORDER.index) if truth else "no truth model"}

@@ -10,13 +10,15 @@ damping floor on a growing set of *scenarios* (:mod:`fsf_opt.optimise.scenarios`
    point with every parameter nominal but the damping ratio at its low end;
 3. the polish (:func:`fsf_opt.optimise.nlp.design_output_feedback` with the scenario
    constraint, warm-started from the previous gain) is solved; the floor of the NLP is
-   ``(1 + FLOOR_SLACK)`` times the required one, so that the design clears the floor
-   the certificate checks;
+   ``(1 + slack)`` times the required one (``slack = FLOOR_SLACK`` at first), so that
+   the design clears the floor the certificate checks;
 4. the **certificate callable** (passed in by the command layer, which may use
    :mod:`verification`; this module does not) returns a verdict and the parameter
    points (and truth model) where the floor is missed; those become scenarios and
-   step 3 is repeated, until the certificate says ``robust`` or ``inconclusive``
-   without a new point, or the budget of rounds runs out.
+   step 3 is repeated; a verdict short of ``robust`` without a new point raises the
+   slack 3x (up to :data:`MAX_SLACK`: a wider margin is easier to prove); the loop
+   ends when the certificate says ``robust``, the slack is exhausted or the budget of
+   rounds runs out.
 
 The price of robustness, ``J/J_lqr`` of the robust design against the nominal one, is
 recorded in ``info["robust"]``.
@@ -40,6 +42,8 @@ __all__ = ["FLOOR_SLACK", "MAX_VERTICES", "Scenario", "robust_optimise"]
 
 #: Relative slack on the damping floor in the NLP (the design aims at ``1.1 zeta``).
 FLOOR_SLACK = 0.1
+#: Largest slack: an inconclusive proof without a new point raises the slack 3x up to it.
+MAX_SLACK = 0.9
 #: At most this many box vertices are initial scenarios.
 MAX_VERTICES = 8
 ROBUST_IPOPT = {"tol": 1e-8, "acceptable_tol": 1e-3, "acceptable_iter": 5,
@@ -160,7 +164,8 @@ def robust_optimise(problem, unc: Uncertainty, nominal: Design, *, floor: float,
     F = np.array(nominal.gain, dtype=float)
     rounds: list[dict] = []
     verdict: dict = {"verdict": "not run"}
-    zeta = floor * (1.0 + FLOOR_SLACK)
+    slack = FLOOR_SLACK
+    zeta = floor * (1.0 + slack)
     for r in range(max_rounds):
         say(f"nlp robust: round {r + 1}, {len(scen)} scenarios, floor {zeta:.3g}")
         con = scenario_constraint(scen, zeta, loop)
@@ -178,7 +183,8 @@ def robust_optimise(problem, unc: Uncertainty, nominal: Design, *, floor: float,
         design = _design(nominal, F, chans)
         verdict = certificate(design, scen)
         worst = min(con.margins(F), key=lambda x: x[1])
-        rounds.append({"round": r + 1, "scenarios": len(scen), "J": float(res.J),
+        rounds.append({"round": r + 1, "scenarios": len(scen), "design_floor": zeta,
+                       "J": float(res.J),
                        "ratio": float(res.J / J_lqr), "status": res.status,
                        "iterations": int(res.iterations), "wall_s": float(res.wall_s),
                        "worst_scenario": worst[0], "worst_scenario_margin_rad": worst[1],
@@ -186,8 +192,13 @@ def robust_optimise(problem, unc: Uncertainty, nominal: Design, *, floor: float,
                        "new_points": [list(map(float, q)) for q in verdict.get("points", [])],
                        "truth_points": len(verdict.get("truth_points", []))})
         new = _new_scenarios(problem, unc, chans, scen, verdict)
-        if verdict["verdict"] == "robust" or not new:
+        if verdict["verdict"] == "robust":
             break
+        if not new:  # nothing to cut: give the proof room, once per factor
+            if slack >= MAX_SLACK:
+                break
+            slack = min(3 * slack, MAX_SLACK)
+            zeta = floor * (1.0 + slack)
         scen += new
     return _finish(problem, nominal, design, unc, scen, rounds, verdict, floor, J_lqr,
                    time.perf_counter() - t0, time.process_time() - c0)
@@ -254,7 +265,7 @@ def _finish(problem, nominal, design, unc, scen, rounds, verdict, floor, J_lqr, 
     info["J"] = rounds[-1]["J"]
     info["robust"] = {
         "box": {p.name: [p.low, p.high] for p in unc.parameters},
-        "floor": floor, "design_floor": floor * (1 + FLOOR_SLACK),
+        "floor": floor, "design_floor": rounds[-1]["design_floor"],
         "price": {"nominal_ratio": nom_ratio, "robust_ratio": rob_ratio,
                   "J_lqr": J_lqr, "increase": rob_ratio / nom_ratio - 1.0},
         "nominal_gain": np.asarray(nominal.gain).tolist(),
