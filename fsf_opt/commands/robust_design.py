@@ -25,6 +25,8 @@ from fsf_opt.model.uncertainty import Uncertainty, scaling_box
 
 #: CPU seconds per loop of the box certificate inside the design loop.
 DESIGN_CERT_CPU = 30.0
+#: Sub-boxes per loop of that certificate (the CPU cap binds first on large loops).
+DESIGN_CERT_BOXES = 20000
 
 
 def resolve_box(problem, robust) -> tuple[Uncertainty, bool]:
@@ -96,7 +98,7 @@ def box_check(problem, unc: Uncertainty, *, floor: float, loop: str = "both",
                     "truth_points": tpts}
         say("nlp robust: worst-case search finds no point below the floor; box certificate")
         rob = robust_certificate(problem, design, unc, loop, floor=floor, max_cpu=max_cpu,
-                                 truth=truth, seed=seed)
+                                 max_boxes=DESIGN_CERT_BOXES, truth=truth, seed=seed)
         pts, tpts = [], []
         for name, v in rob["loops"].items():
             if v["verdict"] in ("not robust", "marginal"):

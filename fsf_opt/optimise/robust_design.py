@@ -43,7 +43,7 @@ __all__ = ["FLOOR_SLACK", "MAX_VERTICES", "Scenario", "robust_optimise"]
 #: Relative slack on the damping floor in the NLP (the design aims at ``1.1 zeta``).
 FLOOR_SLACK = 0.1
 #: Largest slack: an inconclusive proof without a new point raises the slack 3x up to it.
-MAX_SLACK = 0.9
+MAX_SLACK = 0.3
 #: At most this many box vertices are initial scenarios.
 MAX_VERTICES = 8
 ROBUST_IPOPT = {"tol": 1e-8, "acceptable_tol": 1e-3, "acceptable_iter": 5,
@@ -110,6 +110,16 @@ def scenario_constraint(scenarios: list[Scenario], floor: float, loop: str
     return ScenarioConstraint(loops)
 
 
+def feasible_start(F: np.ndarray, con: ScenarioConstraint) -> np.ndarray:
+    """``alpha F`` for the largest ``alpha`` in ``1, 0.8, ..., 0`` that meets every scenario
+    (an interior start for IPOPT; ``0``: the open loop, which meets the floor whenever the
+    inherent damping does), else ``F``."""
+    for alpha in (1.0, 0.8, 0.6, 0.4, 0.2, 0.1, 0.0):
+        if np.all(con(alpha * F)[0] > 0):
+            return alpha * F
+    return F
+
+
 def solve_scenarios(problem, channels, F0: np.ndarray, con: ScenarioConstraint, *,
                     min_decay: float, say=None):
     """The nominal-``J`` polish under ``con``, warm-started at ``F0`` (an IPOPT result)."""
@@ -172,7 +182,11 @@ def robust_optimise(problem, unc: Uncertainty, nominal: Design, *, floor: float,
         if r == 0 and np.all(con(F)[0] >= 0):  # the nominal optimum meets every scenario
             res = _Kept(F=F, J=float(nominal.objective.get("J", nominal.info.get("J"))))
         else:
-            res = solve_scenarios(problem, chans, F, con, min_decay=min_decay, say=say)
+            res = solve_scenarios(problem, chans, feasible_start(F, con), con,
+                                  min_decay=min_decay, say=say)
+        if not res.success and rounds:  # keep the last design that met its scenarios
+            rounds[-1]["next_round_failed"] = f"IPOPT {res.status}: {res.message}"[:300]
+            break
         if not res.success:
             err = SolverError(f"nlp robust, round {r + 1}: no gain meets the damping floor "
                               f"{zeta:.3g} on {len(scen)} scenarios (IPOPT {res.status}: "
