@@ -20,13 +20,20 @@ import time
 from dataclasses import dataclass, field
 from fractions import Fraction
 
-import numpy as np
-
 from fsf_opt._errors import InputError
 from fsf_opt.fractional.design import Design, ideal_loop_matrix
 from fsf_opt.model.problem import Problem
 
 from ._certificate import Certificate, json_safe
+from ._findings import (
+    _finding,
+    _names,
+    _nearest_modes,
+    _scaling_text,
+    _sentence,
+    _spillover_findings,
+    _unique_upper,
+)
 
 LOOPS = ("ideal", "realised", "both", "sampled")
 
@@ -62,9 +69,21 @@ class DesignCertificate:
         ok = all(c.certified for c in self.loops.values())
         return ok and (self.robust is None or self.robust.verdict != "unstable")
 
+    def loop_verdict(self, name: str) -> str:
+        """The verdict of one loop with the damping floor: ``marginal`` where the loop is
+        certified but some physical pole is damped below the floor."""
+        c = self.loops[name]
+        below = (self.damping or {}).get("loops", {}).get(name, {}).get("marginal")
+        return "marginal" if c.verdict == "certified" and below else c.verdict
+
     @property
     def verdict(self) -> str:
-        if not self.stable:
+        """``unstable`` (some loop resolvably unstable, or a Monte-Carlo sample),
+        ``inconclusive`` (a loop the eigen test cannot decide, or no verified
+        certificate), ``marginal`` (certified below the damping floor) or ``certified``."""
+        if any(c.verdict == "unstable" for c in self.loops.values()):
+            return "unstable"
+        if not self.stable and all(c.verdict != "inconclusive" for c in self.loops.values()):
             return "unstable"
         if not self.certified:
             return "inconclusive"
@@ -103,32 +122,6 @@ def _loop_dict(c: Certificate) -> dict:
     d = c.to_dict()
     d.pop("eigenvalues", None)  # large; the pole map shows them
     return d
-
-
-def _nearest_modes(problem: Problem, poles: np.ndarray) -> list[dict]:
-    om = problem.structure.natural_frequencies()
-    out = []
-    for s in poles:
-        k = int(np.argmin(np.abs(om - abs(s.imag)))) if om.size else -1
-        out.append(
-            {
-                "s_real": float(s.real),
-                "s_imag": float(s.imag),
-                "frequency_rad_s": float(abs(s.imag)),
-                "growth_rate": float(s.real),
-                "nearest_fe_mode": k + 1,
-                "nearest_fe_frequency_rad_s": float(om[k]) if k >= 0 else None,
-            }
-        )
-    return out
-
-
-def _unique_upper(poles: np.ndarray) -> np.ndarray:
-    """One of each conjugate pair (``Im >= 0``), sorted by frequency."""
-    p = np.asarray(poles, dtype=complex)
-    scale = max(1.0, float(np.max(np.abs(p)))) if p.size else 1.0
-    p = p[p.imag >= -1e-12 * scale]
-    return p[np.argsort(np.abs(p.imag))]
 
 
 def certify_design(
@@ -174,8 +167,6 @@ def certify_design(
         Unknown loop, or a design that does not fit the problem (unknown DOF,
         wrong gain shape, order off the base grid).
     """
-    from . import certify, certify_common, certify_lti
-
     if loop not in LOOPS:
         raise InputError(f"`--loop` must be one of {', '.join(LOOPS)}; got {loop!r}")
     t0 = time.perf_counter()
@@ -192,34 +183,13 @@ def certify_design(
         check_rate(sampled["rate"])
     if loop in ("ideal", "both", "sampled"):
         say(f"ideal loop: {A_ideal.shape[0]} states, order 1/{m}")
-        cert = certify(A_ideal, 1.0 / m, loop="ideal", solver_options=solver_options)
-        loops["ideal"] = cert
-        s = _unique_upper(cert.unstable_eigenvalues**m)
-        unstable["ideal"] = _nearest_modes(problem, s)
-        findings.append(_finding("ideal", cert, unstable["ideal"], A_ideal.shape[0], m))
+        loops["ideal"], unstable["ideal"], text = _ideal_part(problem, A_ideal, m,
+                                                              solver_options)
+        findings.append(text)
     if loop in ("realised", "both", "sampled"):
-        from fsf_opt.realised.evaluate import realised_loop
-
-        rl = realised_loop(problem, design.channels)
-        A_cl = rl.closed(design.gain)
-        say(
-            f"realised loop: {A_cl.shape[0]} states (band {problem.band}, "
-            f"{problem.sections} sections)"
-        )
-        cert = certify_lti(A_cl, loop="realised", solver_options=solver_options)
-        loops["realised"] = cert
-        unstable["realised"] = _nearest_modes(problem, _unique_upper(cert.unstable_eigenvalues))
-        findings.append(
-            _finding(
-                "realised",
-                cert,
-                unstable["realised"],
-                A_cl.shape[0],
-                1,
-                band=problem.band,
-                sections=problem.sections,
-            )
-        )
+        loops["realised"], unstable["realised"], text = _realised_part(
+            problem, design, solver_options, say)
+        findings.append(text)
     meta: dict = {}
     if loop == "sampled":
         from ._rates import sampled_part
@@ -244,31 +214,9 @@ def certify_design(
         findings += box[1]
     rob = mc = None
     if robust is not None and robust != "problem":
-        from fsf_opt.model.perturb import polytope_vertices, scaled_problem
-
-        from .montecarlo import monte_carlo_robustness
-
-        verts = polytope_vertices(problem, robust)
-        say(f"robustness: {len(verts)} vertices, {samples} Monte-Carlo samples, +-{robust:g} %")
-        mats = [ideal_loop_matrix(scaled_problem(problem, v), design)[0] for v in verts]
-        rob = certify_common(mats, 1.0 / m, n_samples=20, seed=seed, loop="robust-ideal",
-                             solver_options=solver_options)
-        names = ", ".join(_names(problem))
-        why = f" {_sentence(rob.reason)}" if rob.verdict == "inconclusive" else ""
-        findings.append(
-            f"Robustness, vertices (+-{robust:g} % on {names}): {rob.verdict}. "
-            f"{_sentence(rob.details.get('evidence', rob.reason))}{why} A common certificate "
-            "covers the convex hull of the vertex matrices, which approximates (does not "
-            "contain exactly) every scaling inside the box."
-        )
-        mc = monte_carlo_robustness(problem, design, robust, samples=samples, seed=seed,
-                                    scheduler=scheduler).to_dict()
-        findings.append(
-            f"Robustness, Monte-Carlo: {mc['n_stable']} of {mc['samples']} random scalings "
-            f"(seed {seed}) pass the exact eigen test; worst angular margin "
-            f"{mc['worst_margin_rad']:.3g} rad at {_scaling_text(mc['worst_scaling'])}. "
-            "This is sampled evidence, not a certificate."
-        )
+        rob, mc, texts = _vertex_part(problem, design, robust, m, samples, seed, scheduler,
+                                      solver_options, say)
+        findings += texts
     return DesignCertificate(
         problem=design.problem,
         method=design.method,
@@ -283,6 +231,61 @@ def certify_design(
         damping=damping,
         robust_box=None if box is None else box[0],
     )
+
+
+def _ideal_part(problem, A_ideal, m, solver_options) -> tuple:
+    """``(certificate, unstable modes, finding)`` of the ideal loop."""
+    from . import certify
+
+    cert = certify(A_ideal, 1.0 / m, loop="ideal", solver_options=solver_options)
+    modes = _nearest_modes(problem, _unique_upper(cert.unstable_eigenvalues**m))
+    return cert, modes, _finding("ideal", cert, modes, A_ideal.shape[0], m)
+
+
+def _realised_part(problem, design, solver_options, say) -> tuple:
+    """``(certificate, unstable modes, finding)`` of the realised loop."""
+    from fsf_opt.realised.evaluate import realised_loop
+
+    from . import certify_lti
+
+    A_cl = realised_loop(problem, design.channels).closed(design.gain)
+    say(f"realised loop: {A_cl.shape[0]} states (band {problem.band}, "
+        f"{problem.sections} sections)")
+    cert = certify_lti(A_cl, loop="realised", solver_options=solver_options)
+    modes = _nearest_modes(problem, _unique_upper(cert.unstable_eigenvalues))
+    return cert, modes, _finding("realised", cert, modes, A_cl.shape[0], 1, band=problem.band,
+                                 sections=problem.sections)
+
+
+def _vertex_part(problem, design, robust, m, samples, seed, scheduler, solver_options,
+                 say) -> tuple:
+    """The older ``--robust PCT`` evidence: a common LMI over the polytope vertices and
+    Monte-Carlo eigen tests; ``(certificate, Monte-Carlo dict, findings)``."""
+    from fsf_opt.model.perturb import polytope_vertices, scaled_problem
+
+    from . import certify_common
+    from .montecarlo import monte_carlo_robustness
+
+    verts = polytope_vertices(problem, robust)
+    say(f"robustness: {len(verts)} vertices, {samples} Monte-Carlo samples, +-{robust:g} %")
+    mats = [ideal_loop_matrix(scaled_problem(problem, v), design)[0] for v in verts]
+    rob = certify_common(mats, 1.0 / m, n_samples=20, seed=seed, loop="robust-ideal",
+                         solver_options=solver_options)
+    names = ", ".join(_names(problem))
+    why = f" {_sentence(rob.reason)}" if rob.verdict == "inconclusive" else ""
+    texts = [
+        f"Robustness, vertices (+-{robust:g} % on {names}): {rob.verdict}. "
+        f"{_sentence(rob.details.get('evidence', rob.reason))}{why} A common certificate "
+        "covers the convex hull of the vertex matrices, which approximates (does not "
+        "contain exactly) every scaling inside the box."]
+    mc = monte_carlo_robustness(problem, design, robust, samples=samples, seed=seed,
+                                scheduler=scheduler).to_dict()
+    texts.append(
+        f"Robustness, Monte-Carlo: {mc['n_stable']} of {mc['samples']} random scalings "
+        f"(seed {seed}) pass the exact eigen test; worst angular margin "
+        f"{mc['worst_margin_rad']:.3g} rad at {_scaling_text(mc['worst_scaling'])}. "
+        "This is sampled evidence, not a certificate.")
+    return rob, mc, texts
 
 
 def _floor(problem: Problem, min_damping: float | None) -> float:
@@ -324,94 +327,3 @@ def _robust_box_part(problem, design, robust, loop, floor, cpu, samples, seed, s
     return rob, robust_findings(rob)
 
 
-def _spillover_findings(design: Design, unstable: dict) -> list[str]:
-    """Explain growing modes of a design built on retained modes (thesis transforms)."""
-    k = design.info.get("retained_modes")
-    modes = sorted({m["nearest_fe_mode"] for ms in unstable.values() for m in ms})
-    if not modes or not isinstance(k, int):
-        return []
-    outside = [m for m in modes if m > k]
-    text = (f"The {design.method} design was built on the first {k} modes only (the thesis "
-            f"keeps the principal-sheet modes it retains and checks nothing else). ")
-    if len(outside) == len(modes):
-        text += (f"Every growing mode is a left-out mode (FE modes {_ranges(outside)}): this is "
-                 "spillover; the feedback that reproduces LQR on the retained modes destabilises "
-                 "the modes outside them.")
-    else:
-        inside = [m for m in modes if m <= k]
-        text += (f"Growing modes near retained FE modes {_ranges(inside)} and left-out modes "
-                 f"{_ranges(outside) or 'none'}.")
-    return [text]
-
-
-def _sentence(text: str) -> str:
-    """``text`` as a sentence: capital first letter, closing full stop."""
-    text = str(text).strip()
-    if not text:
-        return text
-    text = text[0].upper() + text[1:]
-    return text if text[-1] in ".!?" else text + "."
-
-
-def _ranges(nums: list[int]) -> str:
-    return ", ".join(str(n) for n in nums)
-
-
-def _scaling_text(scaling: dict) -> str:
-    return ", ".join(f"{k} x {v:.4f}" for k, v in scaling.items())
-
-
-def _names(problem: Problem) -> list[str]:
-    from fsf_opt.model.perturb import parameter_names
-
-    return list(parameter_names(problem))
-
-
-def _finding(
-    name: str,
-    cert: Certificate,
-    modes: list[dict],
-    n: int,
-    m: int,
-    *,
-    band: tuple[float, float] | None = None,
-    sections: int | None = None,
-) -> str:
-    what = (
-        f"The ideal fractional loop ({n} states, base order 1/{m}, every FE mode)"
-        if name == "ideal"
-        else f"The realised loop ({n} states; Oustaloup band [{band[0]:g}, {band[1]:g}] rad/s, "
-        f"{sections} sections)"
-    )
-    if cert.verdict == "certified":
-        margin = (
-            f"angular margin {cert.margin_rad:.3g} rad" if name == "ideal" else _regional_text(cert)
-        )
-        return f"{what} is CERTIFIED stable by {cert.method} ({margin})."
-    if cert.verdict == "unstable":
-        lines = [f"{what} is UNSTABLE: {len(modes)} mode(s) grow."]
-        for md in modes[:5]:
-            lines.append(
-                f"s = {md['s_real']:+.4g} {md['s_imag']:+.6g}i (growth "
-                f"{md['growth_rate']:.3g} 1/s at {md['frequency_rad_s']:.5g} rad/s), "
-                f"nearest open-loop FE mode {md['nearest_fe_mode']} "
-                f"({md['nearest_fe_frequency_rad_s']:.5g} rad/s)."
-            )
-        if len(modes) > 5:
-            lines.append(f"... and {len(modes) - 5} more.")
-        return " ".join(lines)
-    return (
-        f"{what} is stable by the exact eigenvalue test (angular margin "
-        f"{cert.margin_rad:.3g} rad) but no certificate verified: INCONCLUSIVE. "
-        f"{cert.reason}"
-    )
-
-
-def _regional_text(cert: Certificate) -> str:
-    reg = cert.details.get("regional") or {}
-    parts = []
-    for key, label in (("decay_rate", "decay rate"), ("min_damping", "minimum damping ratio")):
-        r = reg.get(key)
-        if isinstance(r, dict) and r.get("eigen") is not None:
-            parts.append(f"{label} {r['eigen']:.3g}")
-    return ", ".join(parts) or f"angular margin {cert.margin_rad:.3g} rad"

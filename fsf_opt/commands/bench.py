@@ -78,8 +78,9 @@ def bench_row(problem, method: str, scheduler: str | None = None
         sensors=len({c.dof for c in design.channels}),
         channels=" ".join(f"{c.dof}:{c.order}" for c in design.channels),
         ratio=design.objective.get("ratio"),
-        ideal=ideal.verdict, ideal_margin_rad=ideal.margin_rad,
-        realised=real.verdict, realised_decay=reg.get("eigen") if isinstance(reg, dict) else None,
+        ideal=cert.loop_verdict("ideal"), ideal_margin_rad=ideal.margin_rad,
+        realised=cert.loop_verdict("realised"),
+        realised_decay=reg.get("eigen") if isinstance(reg, dict) else None,
         worst_mode=(f"{worst['loop']}: s={worst['s_real']:+.3g}{worst['s_imag']:+.5g}i "
                     f"(FE mode {worst['nearest_fe_mode']})") if worst else "",
         design_s=t1 - t0, certify_s=t2 - t1,

@@ -105,6 +105,18 @@ def build_parser() -> argparse.ArgumentParser:
     sp = sub.add_parser("figure2", help="regenerate thesis Figure 2 (PNG)")
     sp.add_argument("--out", default=".", help="output directory (default: .)")
     sp.set_defaults(func=_cmd_figure2)
+    _add_design(sub)
+    _add_certify(sub)
+    _add_bench(sub)
+    # issue 12: `implement` and `certify --loop sampled --rate HZ` (fsf_opt.commands.implement)
+    from fsf_opt.commands.implement import add_arguments as _add_implement
+
+    _add_implement(sub)
+    return p
+
+
+def _add_design(sub) -> None:
+    """The ``design`` subparser."""
     sp = sub.add_parser("design", help="design a gain for a problem, write design.json")
     sp.add_argument("problem", help="shipped problem name or path to a .toml file")
     sp.add_argument("--method", default="nlp",
@@ -114,7 +126,9 @@ def build_parser() -> argparse.ArgumentParser:
     sp.add_argument("--min-margin", type=float, default=0.0,
                     help="minimum decay rate of the realised loop, 1/s (nlp)")
     sp.add_argument("--min-ideal-margin", type=float, default=None,
-                    help="minimum ideal-loop angular margin, rad (nlp; default 1e-7)")
+                    help="minimum ideal-loop angular margin, rad (nlp; default: stable, "
+                         "above 1e-9 rad, with 1e-7 imposed only if the unconstrained "
+                         "optimum misses that)")
     sp.add_argument("--validate", action="store_true",
                     help="nlp: also enumerate every sensor subset and report the gap")
     sp.add_argument("--robust", type=_robust_pct, nargs="?", const="problem", default=None,
@@ -135,6 +149,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="Dask scheduler for subset sweeps: threads (default), processes, "
                          "serial, or tcp://HOST:PORT")
     sp.set_defaults(func=_cmd_design)
+
+
+def _add_certify(sub) -> None:
+    """The ``certify`` subparser."""
     sp = sub.add_parser("certify", help="certify the closed loop of a design.json")
     sp.add_argument("design", help="path to design.json (or its directory)")
     sp.add_argument("--loop", default="ideal", choices=["ideal", "realised", "both"])
@@ -154,6 +172,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="Dask scheduler for the samples: threads (default), processes, serial, "
                          "or a scheduler address tcp://HOST:PORT")
     sp.set_defaults(func=_cmd_certify)
+
+
+def _add_bench(sub) -> None:
+    """The ``bench`` subparser."""
     sp = sub.add_parser("bench", help="baseline vs optimised vs full-state LQR table")
     sp.add_argument("problems", nargs="*", help="problems (default: the thesis problems)")
     sp.add_argument("--out", default="bench", help="output directory (default: ./bench)")
@@ -166,11 +188,6 @@ def build_parser() -> argparse.ArgumentParser:
                     help="Dask scheduler of the nlp subset sweeps: threads (default), "
                          "processes, serial, or an address tcp://HOST:PORT")
     sp.set_defaults(func=_cmd_bench)
-    # issue 12: `implement` and `certify --loop sampled --rate HZ` (fsf_opt.commands.implement)
-    from fsf_opt.commands.implement import add_arguments as _add_implement
-
-    _add_implement(sub)
-    return p
 
 
 class _WithParents:

@@ -136,8 +136,8 @@ def verification_summary(problem: Problem, design: Design) -> dict:
     out = {}
     for name, c in cert.loops.items():
         d = damping["loops"].get(name, {})
-        verdict = "marginal" if c.verdict == "certified" and d.get("marginal") else c.verdict
-        out[name] = {"verdict": verdict, "margin_rad": c.margin_rad, "method": c.method,
+        out[name] = {"verdict": cert.loop_verdict(name), "margin_rad": c.margin_rad,
+                     "method": c.method,
                      "unstable_modes": len(cert.unstable_modes.get(name, [])),
                      "least_damping": d.get("least_damping"),
                      "below_floor": len(d.get("marginal", []))}

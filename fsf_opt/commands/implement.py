@@ -68,8 +68,8 @@ def run_implement(args: argparse.Namespace) -> int:
     from fsf_opt.realised.controller_export import controller_files
     from fsf_opt.realised.discrete import band_warning, check_rate, discretise
     from fsf_opt.realised.variants import design_realisation
+    from verification._findings import _nearest_modes
     from verification._rates import sampled_part
-    from verification.design import _nearest_modes
 
     if args.rate is None:
         raise InputError("`--rate` is required: the sampling rate of the controller in Hz")
