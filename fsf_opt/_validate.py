@@ -188,3 +188,57 @@ def check_options(options: Mapping[str, Any] | None, name: str = "solver_options
     if not isinstance(options, Mapping):
         raise InputError(f"`{name}` must be a mapping or None; got {type(options).__name__}")
     return dict(options)
+
+
+def check_weight(value: object, name: str, size: int, *, definite: bool) -> np.ndarray:
+    if np.ndim(value) == 0:
+        try:
+            value = float(value) * np.eye(size)  # type: ignore[arg-type]
+        except (TypeError, ValueError):
+            raise InputError(f"`{name}` must be a number or a matrix; got {value!r}") from None
+    arr = as_matrix(value, name, shape=(size, size))
+    arr = check_symmetric(arr, name, rtol=1e-8)
+    if definite:
+        check_positive_definite(arr, name)
+    else:
+        check_positive_semidefinite(arr, name)
+    return arr
+
+
+def validate_plant(A: object, B: object, C: object | None, Q: object, R: object,
+                   X0: object) -> tuple[np.ndarray, ...]:
+    """Validated float64 ``(A, B, C, Q, R, X0)``; ``C = None`` means ``C = I``.
+
+    ``R`` may be a scalar (meaning ``R * I``).  Shape messages follow
+    python-control: "expected (n, n) but found (k, l)".
+
+    Raises
+    ------
+    InputError
+        Non-finite entries, wrong shapes, ``Q`` or ``X0`` not symmetric PSD, ``R``
+        not symmetric PD.
+    """
+    A = as_matrix(A, "A")
+    n = check_square(A, "A")
+    if n == 0:
+        raise InputError("`A` must have at least one state; got shape (0, 0)")
+    B = as_matrix(B, "B")
+    if B.shape[0] != n or B.shape[1] == 0:
+        raise InputError(f"Incompatible dimensions of `B`; expected ({n}, m) with m >= 1 but "
+                         f"found {B.shape}")
+    m = B.shape[1]
+    C = np.eye(n) if C is None else as_matrix(C, "C")
+    if C.shape[1] != n or C.shape[0] == 0:
+        raise InputError(f"Incompatible dimensions of `C`; expected (p, {n}) with p >= 1 but "
+                         f"found {C.shape}")
+    Q = check_weight(Q, "Q", n, definite=False)
+    R = check_weight(R, "R", m, definite=True)
+    X0 = check_weight(X0, "X0", n, definite=False)
+    return A, B, C, Q, R, X0
+
+
+def check_gain(F: object, m: int, p: int, name: str = "F") -> np.ndarray:
+    """A finite ``(m, p)`` gain (a scalar for a SISO loop)."""
+    if np.ndim(F) == 0 and m == p == 1:
+        F = [[F]]
+    return as_matrix(F, name, shape=(m, p))

@@ -45,3 +45,39 @@ def test_a_lower_layer_importing_a_command_breaks_the_contract(tmp_path):
     assert res.returncode == 1, res.stdout + res.stderr
     assert "BROKEN" in res.stdout
     assert "fsf_opt.model.structure -> fsf_opt.commands.cli" in res.stdout
+
+
+MAX_MODULE_LINES = 420
+MAX_FUNCTION_LINES = 80  # of code: the docstring does not count
+
+
+def _sizes():
+    import ast
+
+    for pkg in ("fsf_opt", "verification"):
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            src = path.read_text()
+            yield path, src.count("\n"), ast.parse(src)
+
+
+def test_modules_and_functions_stay_small():
+    """docs/architecture.md: modules under about 400 lines, functions under about 80."""
+    import ast
+
+    big, long = [], []
+    for path, lines, tree in _sizes():
+        name = str(path.relative_to(ROOT))
+        if lines > MAX_MODULE_LINES:
+            big.append(f"{name} ({lines} lines)")
+        for node in ast.walk(tree):
+            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
+                n = node.end_lineno - node.lineno + 1
+                body = node.body
+                if body and isinstance(body[0], ast.Expr) and isinstance(
+                        getattr(body[0], "value", None), ast.Constant) and isinstance(
+                        body[0].value.value, str):
+                    n -= body[0].end_lineno - body[0].lineno + 1
+                if n > MAX_FUNCTION_LINES:
+                    long.append(f"{name}:{node.lineno} {node.name} ({n} lines)")
+    assert not big, f"modules over {MAX_MODULE_LINES} lines: {big}"
+    assert not long, f"functions over {MAX_FUNCTION_LINES} lines of code: {long}"

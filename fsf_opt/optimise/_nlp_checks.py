@@ -7,8 +7,8 @@ from collections.abc import Mapping
 import numpy as np
 
 from fsf_opt._errors import InputError
+from fsf_opt._validate import check_gain as _gain
 from fsf_opt._validate import check_interval
-from fsf_opt.realised.performance import _gain
 
 _DEFAULT_IPOPT = {
     "tol": 1e-8,

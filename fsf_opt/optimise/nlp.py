@@ -88,6 +88,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fsf_opt._errors import InputError, SolverError
+from fsf_opt._validate import validate_plant
 from fsf_opt.optimise._nlp_checks import (
     _check_hooks,
     _check_lqr,
@@ -99,7 +100,7 @@ from fsf_opt.optimise._nlp_problem import NlpProblem
 from fsf_opt.optimise._nlp_runner import SUCCESS_STATUSES, IpoptRunner
 from fsf_opt.optimise._nlp_start import closed_loop_alpha, initial_gain
 from fsf_opt.realised.lqr_cost import LqrCost, lqr_cost
-from fsf_opt.realised.performance import STABILITY_RTOL, _evaluate, validate_plant
+from fsf_opt.realised.performance import STABILITY_RTOL, _evaluate
 
 __all__ = ["SUCCESS_STATUSES", "OutputFeedbackResult", "design_output_feedback"]
 

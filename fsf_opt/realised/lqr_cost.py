@@ -14,15 +14,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from fsf_opt._errors import NotStabilisableError
+from fsf_opt._validate import check_gain as _gain
+from fsf_opt._validate import validate_plant
 from fsf_opt.realised.lyapunov import SchurFactor, residual, schur_factor, trace_index
-from fsf_opt.realised.performance import (
-    INDEX_RTOL,
-    STABILITY_RTOL,
-    _check_index,
-    _gain,
-    _spectrum_test,
-    validate_plant,
-)
+from fsf_opt.realised.performance import INDEX_RTOL, STABILITY_RTOL, _check_index, _spectrum_test
 
 __all__ = ["LqrCost", "lqr_cost"]
 

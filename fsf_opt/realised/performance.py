@@ -64,10 +64,9 @@ from fsf_opt._errors import InputError, SolverError
 from fsf_opt._linalg import real_schur as _schur
 from fsf_opt._validate import (
     as_matrix,
-    check_positive_definite,
-    check_positive_semidefinite,
+    check_gain,
     check_square,
-    check_symmetric,
+    validate_plant,
 )
 from fsf_opt.realised.lyapunov import (
     _KAPPA_CHECK,
@@ -96,59 +95,6 @@ INDEX_RTOL = 1e-6
 
 
 # --------------------------------------------------------------------------- validation
-def _weight(value: object, name: str, size: int, *, definite: bool) -> np.ndarray:
-    if np.ndim(value) == 0:
-        try:
-            value = float(value) * np.eye(size)  # type: ignore[arg-type]
-        except (TypeError, ValueError):
-            raise InputError(f"`{name}` must be a number or a matrix; got {value!r}") from None
-    arr = as_matrix(value, name, shape=(size, size))
-    arr = check_symmetric(arr, name, rtol=1e-8)
-    if definite:
-        check_positive_definite(arr, name)
-    else:
-        check_positive_semidefinite(arr, name)
-    return arr
-
-
-def validate_plant(A: object, B: object, C: object | None, Q: object, R: object,
-                   X0: object) -> tuple[np.ndarray, ...]:
-    """Validated float64 ``(A, B, C, Q, R, X0)``; ``C = None`` means ``C = I``.
-
-    ``R`` may be a scalar (meaning ``R * I``).  Shape messages follow
-    python-control: "expected (n, n) but found (k, l)".
-
-    Raises
-    ------
-    InputError
-        Non-finite entries, wrong shapes, ``Q`` or ``X0`` not symmetric PSD, ``R``
-        not symmetric PD.
-    """
-    A = as_matrix(A, "A")
-    n = check_square(A, "A")
-    if n == 0:
-        raise InputError("`A` must have at least one state; got shape (0, 0)")
-    B = as_matrix(B, "B")
-    if B.shape[0] != n or B.shape[1] == 0:
-        raise InputError(f"Incompatible dimensions of `B`; expected ({n}, m) with m >= 1 but "
-                         f"found {B.shape}")
-    m = B.shape[1]
-    C = np.eye(n) if C is None else as_matrix(C, "C")
-    if C.shape[1] != n or C.shape[0] == 0:
-        raise InputError(f"Incompatible dimensions of `C`; expected (p, {n}) with p >= 1 but "
-                         f"found {C.shape}")
-    Q = _weight(Q, "Q", n, definite=False)
-    R = _weight(R, "R", m, definite=True)
-    X0 = _weight(X0, "X0", n, definite=False)
-    return A, B, C, Q, R, X0
-
-
-def _gain(F: object, m: int, p: int, name: str = "F") -> np.ndarray:
-    if np.ndim(F) == 0 and m == p == 1:
-        F = [[F]]
-    return as_matrix(F, name, shape=(m, p))
-
-
 # --------------------------------------------------------------------------- kernels
 def spectral_radius_from_schur(T: np.ndarray) -> float:
     """``max |eig|`` read off a real Schur form (a 2x2 block holds a complex pair with
@@ -381,13 +327,13 @@ def closed_loop_cost(A: object, B: object, C: object, F: object, Q: object, R: o
     Raises
     ------
     InputError
-        Bad shapes or weights (see :func:`validate_plant`).
+        Bad shapes or weights (see :func:`fsf_opt._validate.validate_plant`).
     SolverError
         The index could not be computed to ``index_rtol`` (its bound), or came out
         negative: such a ``J`` is never returned as a number.
     """
     A, B, C, Q, R, X0 = validate_plant(A, B, C, Q, R, X0)
-    F = _gain(F, B.shape[1], C.shape[0])
+    F = check_gain(F, B.shape[1], C.shape[0])
     if not (np.isfinite(stability_rtol) and stability_rtol >= 0):
         raise InputError(f"`stability_rtol` must be finite and >= 0; got {stability_rtol!r}")
     if not index_rtol > 0:
