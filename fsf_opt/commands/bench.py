@@ -31,7 +31,7 @@ DEFAULT_PROBLEMS = ("two_dof", "two_dof_viscoelastic", "abe_beam")
 METHODS = ("lqr", "reduced", "transform", "nlp", "nlp-robust")
 COLUMNS = ("problem", "method", "sensors", "channels", "ratio", "ideal", "ideal_margin_rad",
            "realised", "realised_decay", "worst_mode", "robust", "truth", "design_s",
-           "certify_s", "note")
+           "design_cpu_s", "certify_s", "certify_cpu_s", "note")
 #: CPU seconds per loop of the box certificate in a bench row (``robust``, ``truth``).
 BENCH_ROBUST_CPU = 5.0
 
@@ -55,7 +55,7 @@ def bench_row(problem, method: str, scheduler: str | None = None
     from verification.design import certify_design
 
     row: dict = {"problem": problem.name, "method": method}
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     from fsf_opt.commands.robust_design import make_robust_design, robust_columns
 
     try:
@@ -65,11 +65,11 @@ def bench_row(problem, method: str, scheduler: str | None = None
         else:
             design = make_design(problem, method, scheduler=scheduler)
     except FsfError as exc:
-        row.update(design_s=time.perf_counter() - t0, note=f"design failed: {exc}")
+        row.update(design_s=time.perf_counter() - t0, design_cpu_s=time.process_time() - c0,
+                   note=f"design failed: {exc}")
         return row, None
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     cert = certify_design(problem, design, loop="both")
-    t2 = time.perf_counter()
     ideal, real = cert.loops["ideal"], cert.loops["realised"]
     modes = [dict(m, loop=k) for k, ms in cert.unstable_modes.items() for m in ms]
     worst = max(modes, key=lambda m: m["growth_rate"]) if modes else None
@@ -83,11 +83,12 @@ def bench_row(problem, method: str, scheduler: str | None = None
         realised_decay=reg.get("eigen") if isinstance(reg, dict) else None,
         worst_mode=(f"{worst['loop']}: s={worst['s_real']:+.3g}{worst['s_imag']:+.5g}i "
                     f"(FE mode {worst['nearest_fe_mode']})") if worst else "",
-        design_s=t1 - t0, certify_s=t2 - t1,
+        design_s=t1 - t0, design_cpu_s=c1 - c0,
         note=_note(design),
     )
     row.update(robust_columns(problem, design, max_cpu=BENCH_ROBUST_CPU))
     row["certify_s"] = time.perf_counter() - t1
+    row["certify_cpu_s"] = time.process_time() - c1
     row["stable"] = ideal.verdict == "certified" and real.verdict == "certified"
     return row, design
 
@@ -116,9 +117,10 @@ def markdown_table(rows: list[dict]) -> str:
     """The comparison table in Markdown."""
     head = ["problem", "method", "sensors", "J/J_lqr", "ideal loop", "margin (rad)",
             "realised loop", "decay (1/s)", "worst unstable mode", "robust", "truth",
-            "design (s)", "certify (s)"]
+            "design (s)", "design CPU (s)", "certify (s)", "certify CPU (s)"]
     keys = ["problem", "method", "sensors", "ratio", "ideal", "ideal_margin_rad", "realised",
-            "realised_decay", "worst_mode", "robust", "truth", "design_s", "certify_s"]
+            "realised_decay", "worst_mode", "robust", "truth", "design_s", "design_cpu_s",
+            "certify_s", "certify_cpu_s"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         lines.append("| " + " | ".join(_fmt(r.get(k)) for k in keys) + " |")
