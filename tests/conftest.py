@@ -29,3 +29,15 @@ def two_dof_visco():
 @pytest.fixture(scope="session")
 def abe():
     return load_problem("abe_beam")
+
+
+@pytest.fixture(scope="module")
+def two_dof_nlp_design():
+    """The two_dof NLP design (``fsf-opt design two_dof --method nlp``), as written; shared
+    by the discrete-controller and sampled-data tests."""
+    from fsf_opt.fractional.design import Design
+
+    return Design(problem="two_dof", method="nlp",
+                  channels=[{"dof": "w1", "order": o} for o in ("0", "1/2", "1", "3/2")],
+                  gain=[[-0.0809651115716679, 0.014406826778087408, 0.157952819626063,
+                         -0.017403635336990245], [0.0, 0.0, 0.0, 0.0]])

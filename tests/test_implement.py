@@ -23,22 +23,12 @@ import scipy.signal as sig
 
 from fsf_opt._errors import InputError
 from fsf_opt.commands.cli import main
-from fsf_opt.fractional.design import Design
 from fsf_opt.realised.controller_export import c_header, write_controller
 from fsf_opt.realised.discrete import band_warning, check_rate, discretise, gl_weights
 from fsf_opt.realised.realisation import channel_filter
 
 RATE = 1000.0
 TOL = {"tustin": 1e-3, "foh": 1e-3, "zoh": 3e-2, "backward": 3e-2}
-
-
-@pytest.fixture(scope="module")
-def design():
-    """The two_dof NLP design (``fsf-opt design two_dof --method nlp``), as written."""
-    return Design(problem="two_dof", method="nlp",
-                  channels=[{"dof": "w1", "order": o} for o in ("0", "1/2", "1", "3/2")],
-                  gain=[[-0.0809651115716679, 0.014406826778087408, 0.157952819626063,
-                         -0.017403635336990245], [0.0, 0.0, 0.0, 0.0]])
 
 
 @pytest.mark.parametrize("method", sorted(TOL))
@@ -156,3 +146,8 @@ def test_cli_implement_bad_rate(tmp_path, design, capsys, rate):
     assert main(["implement", str(tmp_path), f"--rate={rate}"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--rate" in err[0]
+
+
+@pytest.fixture(scope="module")
+def design(two_dof_nlp_design):
+    return two_dof_nlp_design

@@ -25,15 +25,6 @@ from verification._sampled import certify_sampled, recheck_discrete
 from verification.design import certify_design
 
 
-@pytest.fixture(scope="module")
-def design():
-    """The two_dof NLP design (``fsf-opt design two_dof --method nlp``), as written."""
-    return Design(problem="two_dof", method="nlp",
-                  channels=[{"dof": "w1", "order": o} for o in ("0", "1/2", "1", "3/2")],
-                  gain=[[-0.0809651115716679, 0.014406826778087408, 0.157952819626063,
-                         -0.017403635336990245], [0.0, 0.0, 0.0, 0.0]])
-
-
 def _loop(problem, design, rate, method="tustin", delay=False, memory=None):
     return sampled_loop(problem, design, discretise(problem, design, rate, method=method,
                                                     memory=memory), delay=delay)
@@ -155,3 +146,8 @@ def _problem(name):
     from fsf_opt.model.problem import load_problem
 
     return load_problem(name)
+
+
+@pytest.fixture(scope="module")
+def design(two_dof_nlp_design):
+    return two_dof_nlp_design
