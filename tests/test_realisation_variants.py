@@ -153,8 +153,17 @@ def test_abe_faithful_design(tmp_path, capsys):
     assert "2x sections" in names
     assert d["objective"]["ratio"] < d["info"]["integer_only"]["ratio"]
     assert d["objective"]["ratio"] == pytest.approx(1.1306, abs=2e-3)
-    assert main(["certify", str(out), "--loop", "both", "--quiet"]) == 0
-    assert "realisation-independent" in capsys.readouterr().out
+    # both loops are certified stable; the undamped beam's modes above the actuator's reach
+    # keep damping ratios near 1e-5, so at the default floor 1e-4 the design is MARGINAL
+    # (exit 1) and with the floor below them it is CERTIFIED (exit 0)
+    assert main(["certify", str(out), "--loop", "both", "--quiet"]) == 1
+    text = capsys.readouterr().out
+    assert "abe_beam (nlp): MARGINAL" in text and "realisation-independent" in text
+    cert = json.loads((out / "certificate.json").read_text())
+    assert {k: v["verdict"] for k, v in cert["loops"].items()} == {
+        "ideal": "certified", "realised": "certified"}
+    assert main(["certify", str(out), "--loop", "both", "--quiet", "--min-damping", "1e-5"]) == 0
+    assert "abe_beam (nlp): CERTIFIED" in capsys.readouterr().out
 
 
 def test_large_realised_loops_are_not_evaluated(monkeypatch):
