@@ -130,8 +130,6 @@ class _Evaluation:
     barrier: float | None = None
     barrier_gradient: np.ndarray | None = None
     A_cl: np.ndarray | None = None
-    T: np.ndarray | None = None
-    U: np.ndarray | None = None
     margin: float = np.nan
     J_error: float = np.nan
     index: IndexResult | None = None
@@ -189,7 +187,7 @@ def _evaluate(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, Q: np.
     fac = schur_factor(Acl)
     stable, alpha, margin = _spectrum_test(fac, rtol, decay)
     if not stable:
-        return _Evaluation(J=np.inf, alpha=alpha, stable=False, A_cl=Acl, T=fac.T, U=fac.U,
+        return _Evaluation(J=np.inf, alpha=alpha, stable=False, A_cl=Acl,
                            margin=margin, factor=fac)
     Bb, Cb = B / fac.d[:, None], C * fac.d[None, :]
     FC = F @ Cb
@@ -210,7 +208,7 @@ def _evaluate(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, Q: np.
     P = fac.from_balanced(Pb, weight=True)
     L = None if Yb is None else fac.from_balanced(Yb, weight=False)
     return _Evaluation(J=J, alpha=alpha, stable=True, gradient=G, P=P, L=L, barrier=b,
-                       barrier_gradient=Gb, A_cl=Acl, T=fac.T, U=fac.U, margin=margin,
+                       barrier_gradient=Gb, A_cl=Acl, margin=margin,
                        J_error=J_error, index=index, factor=fac)
 
 
