@@ -93,12 +93,14 @@ def _finding(
     *,
     band: tuple[float, float] | None = None,
     sections: int | None = None,
+    rolloff=None,
 ) -> str:
+    roll = "" if rolloff is None else f", {rolloff.describe()}"
     what = (
         f"The ideal fractional loop ({n} states, base order 1/{m}, every FE mode)"
         if name == "ideal"
         else f"The realised loop ({n} states; Oustaloup band [{band[0]:g}, {band[1]:g}] rad/s, "
-        f"{sections} sections)"
+        f"{sections} sections{roll})"
     )
     if cert.verdict == "certified":
         margin = (

@@ -249,12 +249,13 @@ def _realised_part(problem, design, solver_options, say) -> tuple:
     from . import certify_lti
 
     A_cl = realised_loop(problem, design.channels).closed(design.gain)
+    rolloff = getattr(problem, "rolloff", None)
     say(f"realised loop: {A_cl.shape[0]} states (band {problem.band}, "
-        f"{problem.sections} sections)")
+        f"{problem.sections} sections{'' if rolloff is None else ', ' + rolloff.describe()})")
     cert = certify_lti(A_cl, loop="realised", solver_options=solver_options)
     modes = _nearest_modes(problem, _unique_upper(cert.unstable_eigenvalues))
     return cert, modes, _finding("realised", cert, modes, A_cl.shape[0], 1, band=problem.band,
-                                 sections=problem.sections)
+                                 sections=problem.sections, rolloff=rolloff)
 
 
 def _vertex_part(problem, design, robust, m, samples, seed, scheduler, solver_options,

@@ -39,12 +39,16 @@ def check_design_options(args: argparse.Namespace) -> None:
 
 
 def check_realisation_options(args: argparse.Namespace) -> None:
-    """``--band LOW,HIGH|auto`` and ``--sections N`` (1 to 200), before computing."""
+    """``--band LOW,HIGH|auto``, ``--sections N`` (1 to 200) and ``--rolloff W[,ORDER]|none``,
+    before computing."""
     from fsf_opt.model.problem_sections import MAX_SECTIONS
+    from fsf_opt.model.rolloff import parse_rolloff
 
     if getattr(args, "band", None) is not None:
         parse_band(args.band)
     check_int(getattr(args, "sections", None), "--sections", 1, MAX_SECTIONS)
+    if getattr(args, "rolloff", None) is not None:
+        parse_rolloff(args.rolloff, "--rolloff")
 
 
 def check_robust_options(args: argparse.Namespace) -> None:
@@ -73,8 +77,10 @@ def run_design(args: argparse.Namespace) -> int:
     """CLI handler: returns 0 on success (errors propagate as FsfError)."""
     check_design_options(args)
     shipped = load_problem(args.problem)
+    rolloff = getattr(args, "rolloff", None)
     problem = override_realisation(shipped, getattr(args, "band", None),
-                                   getattr(args, "sections", None))
+                                   getattr(args, "sections", None),
+                                   ... if rolloff is None else rolloff)
     out = Path(args.out) if args.out else check_output_dir(default_out(problem.name,
                                                                        args.method))
     progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
@@ -112,8 +118,8 @@ def run_design(args: argparse.Namespace) -> int:
     if isinstance(io, dict) and io.get("feasible") and obj:  # orders 0, 1 on the same sensors
         print(f"  integer channels only (orders 0, 1): J = {io['J']:.6g}, "
               f"J/J_lqr = {io['ratio']:.6g}")
-    if realisations["dependent"] or getattr(args, "band", None) is not None \
-            or getattr(args, "sections", None) is not None:
+    if realisations["dependent"] or problem.rolloff is not None or any(
+            getattr(args, name, None) is not None for name in ("band", "sections", "rolloff")):
         print("  J/J_lqr across realisations:")
         for line in format_realisations(realisations):
             print(line)

@@ -26,7 +26,9 @@ A problem file has the sections (all documented in the README and in
     ``reduced_sensors`` (Eq 177-186 before the fractional transform).
 ``[realisation]``
     ``band`` (rad/s, or ``"auto"``: a decade below the first to a decade above the
-    highest FE mode) and ``sections`` (1 to 200) of the Oustaloup filters.
+    highest FE mode) and ``sections`` (1 to 200) of the Oustaloup filters; optional
+    ``rolloff`` (a low-pass after every channel filter: ``W`` rad/s, ``"W,ORDER"`` or
+    ``{frequency, order}``; :mod:`fsf_opt.model.rolloff`).
 ``[family]``
     ``parameter``, ``default``, ``min``, ``max`` (at most 1000) of a parametrised
     problem, selected as ``NAME:N``.
@@ -53,6 +55,7 @@ from fsf_opt.model import problem_sections as ps
 from fsf_opt.model.calibration import Calibration, calibrate_cached
 from fsf_opt.model.matrix_files import resolve_structure_files
 from fsf_opt.model.problem_sections import CALIBRATE, with_modal_damping
+from fsf_opt.model.rolloff import parse_rolloff
 from fsf_opt.model.structure import Structure
 from fsf_opt.model.uncertainty import parse_uncertainty
 
@@ -89,6 +92,7 @@ class Problem:
     baseline: dict = field(default_factory=dict)
     band: tuple[float, float] = (0.1, 100.0)
     sections: int = 9
+    rolloff: Any = None  # fsf_opt.model.rolloff.RollOff or None ([realisation] rolloff)
     calibration: Calibration | None = None
     source: str = ""
     path: str = ""
@@ -293,6 +297,7 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
                    candidates=cand, orders=orders, budget=budget, baseline=base,
                    band=(float(band[0]), float(band[1])),
                    sections=ps.sections(rsec.get("sections", 9)),
+                   rolloff=parse_rolloff(rsec.get("rolloff")),
                    calibration=calib, source=str(data.get("source", "")), path=path,
                    uncertainty=unc)
 

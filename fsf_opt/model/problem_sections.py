@@ -32,7 +32,7 @@ _SECTION_KEYS = {
     "weights": {"Q", "R", "X0", "damping_ratio"},
     "sensors": {"candidates", "orders", "budget"},
     "baseline": {"sensors", "orders", "retained_modes", "reduced_sensors"},
-    "realisation": {"band", "sections"},
+    "realisation": {"band", "sections", "rolloff"},
 }
 
 

@@ -59,6 +59,8 @@ def controller_dict(ctrl: DiscreteController, *, problem, design, delay: bool = 
         "memory_samples": ctrl.memory,
         "memory_s": None if ctrl.memory is None else ctrl.memory / ctrl.rate,
         "band_rad_s": list(ctrl.band), "sections": ctrl.sections,
+        "rolloff": None if getattr(problem, "rolloff", None) is None
+        else problem.rolloff.to_json(),
         "computation_delay_samples": 1 if delay else 0,
         "equations": "x[k+1] = A x[k] + B y[k]; u[k] = C x[k] + D y[k]; u = -G* ych",
         "inputs": inputs,

@@ -202,8 +202,10 @@ class DiscreteController:
 
 
 def _sos(method: str, rate: float, f, A, B, C, D) -> np.ndarray:
-    """Second-order sections of one discretised Oustaloup channel."""
-    if method == "tustin":  # exact: (s - a) -> (2/T - a) z - (2/T + a), per section
+    """Second-order sections of one discretised Oustaloup channel (and its roll-off)."""
+    if f.rolloff is not None:  # may be strictly proper: zeros from the system pencil
+        zd, pd, k = _pencil_zpk(A, B, C, D)
+    elif method == "tustin":  # exact: (s - a) -> (2/T - a) z - (2/T + a), per section
         c = 2.0 * rate
         zd = (c + f.rational.zeros) / (c - f.rational.zeros)
         pd = (c + f.rational.poles) / (c - f.rational.poles)
@@ -215,7 +217,29 @@ def _sos(method: str, rate: float, f, A, B, C, D) -> np.ndarray:
         zd = np.real_if_close(zd, tol=1e6)
         pd = np.real_if_close(pd, tol=1e6)
         k = d
-    return sig.zpk2sos(zd, pd, float(np.real(k)), pairing="nearest")
+    lag = len(pd) - len(zd)   # strictly proper (zoh with a roll-off): zpk2sos pads zeros at
+    sos = sig.zpk2sos(np.concatenate([zd, np.zeros(lag)]), pd, float(np.real(k)),
+                      pairing="nearest")          # the origin, each a one-sample advance
+    for _ in range(lag):      # undo each: shift one numerator with b2 = 0 by a sample
+        i = next(i for i in range(sos.shape[0]) if sos[i, 2] == 0.0 and sos[i, :2].any())
+        sos[i, :3] = (0.0, sos[i, 0], sos[i, 1])
+    return sos
+
+
+def _pencil_zpk(A, B, C, D) -> tuple[np.ndarray, np.ndarray, float]:
+    """Zeros (finite generalised eigenvalues of the Rosenbrock pencil ``[[A, B], [C, D]] -
+    z [[I, 0], [0, 0]]``), poles and the gain matching ``H(1)`` of a SISO system; no
+    polynomial is formed (its coefficients would lose the accuracy of many sections)."""
+    n = A.shape[0]
+    E = np.zeros((n + 1, n + 1))
+    E[:n, :n] = np.eye(n)
+    alpha, beta = sla.eig(np.block([[A, B], [C, D]]), E, right=False, homogeneous_eigvals=True)
+    finite = np.abs(beta) > 1e-12 * np.maximum(np.abs(alpha), 1.0)
+    zd = np.real_if_close(alpha[finite] / beta[finite], tol=1e6)
+    pd = np.real_if_close(np.linalg.eigvals(A), tol=1e6)
+    dc = (C @ np.linalg.solve(np.eye(n) - A, B) + D)[0, 0]
+    k = dc * np.prod(1.0 - pd) / np.prod(1.0 - zd)
+    return zd, pd, float(np.real(k))
 
 
 def _fractional_part(order: float) -> float:
@@ -223,9 +247,9 @@ def _fractional_part(order: float) -> float:
 
 
 def _channel(chan, method: str, rate: float, band, sections: int,
-             memory: int | None) -> DiscreteChannel:
+             memory: int | None, rolloff=None) -> DiscreteChannel:
     order = float(chan.order)
-    f = channel_filter(order, band=band, sections=sections)
+    f = channel_filter(order, band=band, sections=sections, rolloff=rolloff)
     common = dict(dof=chan.dof, order=order, signal=f.input)
     if f.n_states == 0:
         return DiscreteChannel(A=np.zeros((0, 0)), B=np.zeros((0, 1)), C=np.zeros((1, 0)),
@@ -280,13 +304,17 @@ def discretise(problem, design, rate: float, *, method: str = "tustin",
         memory = int(memory)
     elif memory is not None:
         raise InputError("`--memory` applies to `--method gl` only")
+    rolloff = getattr(problem, "rolloff", None)
+    if method == "gl" and rolloff is not None:
+        raise InputError("`--method gl` realises no roll-off, and this design has one "
+                         f"({rolloff.describe()}): use tustin, zoh, foh or backward")
     for c in design.channels:
         problem.structure.dof_index(c.dof)
     G = np.asarray(design.gain, dtype=np.float64)
     if G.shape != (problem.structure.n_inputs, len(design.channels)):
         raise InputError(f"design `gain` must have shape ({problem.structure.n_inputs}, "
                          f"{len(design.channels)}) for this problem; got {G.shape}")
-    chans = tuple(_channel(c, method, rate, problem.band, problem.sections, memory)
+    chans = tuple(_channel(c, method, rate, problem.band, problem.sections, memory, rolloff)
                   for c in design.channels)
     p = len(chans)
     A = sla.block_diag(*[c.A for c in chans]) if any(c.n_states for c in chans) \

@@ -42,7 +42,8 @@ def realised_loop(problem: Problem, channels) -> RealisedLoop:
     plant = realised_plant(problem)
     Cd, Cv = plant.measurement_rows(problem, channels)
     aug = realise_channels(plant.A, plant.B, Cd, Cv, [float(c.order) for c in channels],
-                           band=problem.band, sections=problem.sections)
+                           band=problem.band, sections=problem.sections,
+                           rolloff=getattr(problem, "rolloff", None))
     Q = plant.weight(problem.Q)
     X0 = plant.covariance(initial_covariance(problem))
     return RealisedLoop(A=np.array(aug.A), B=np.array(aug.B), C=np.array(aug.C),
@@ -157,7 +158,7 @@ def objective(problem: Problem, design: Design) -> dict:
     if cost.stable and cost.J + cost.J_error < J_lqr - J_lqr_error:
         raise SolverError(f"J = {cost.J:.10g} +- {cost.J_error:.1e} is below J_lqr = "
                           f"{J_lqr:.10g} +- {J_lqr_error:.1e}: an index solve failed")
-    return {
+    out = {
         "J": float(cost.J),
         "J_error": float(cost.J_error),
         "J_lqr": J_lqr,
@@ -171,3 +172,6 @@ def objective(problem: Problem, design: Design) -> dict:
         "sections": problem.sections,
         "X0": problem.X0_spec if isinstance(problem.X0_spec, str) else dict(problem.X0_spec),
     }
+    if getattr(problem, "rolloff", None) is not None:  # part of the controller (docs)
+        out["rolloff"] = problem.rolloff.to_json()
+    return out

@@ -27,6 +27,7 @@ import numpy as np
 
 from fsf_opt._errors import InputError
 from fsf_opt._validate import as_matrix, check_square
+from fsf_opt.model.rolloff import RollOff, cascade
 
 __all__ = [
     "RationalFilter",
@@ -227,6 +228,8 @@ class ChannelFilter:
         ``A`` is ``(0, 0)`` for the integer orders 0 and 1 (pass-through).
     rational : RationalFilter or None
         The Oustaloup filter used (``None`` for integer orders).
+    rolloff : RollOff or None
+        The low-pass cascaded after it (:mod:`fsf_opt.model.rolloff`), if any.
     """
 
     order: float
@@ -236,6 +239,7 @@ class ChannelFilter:
     C: np.ndarray
     D: np.ndarray
     rational: RationalFilter | None = field(default=None)
+    rolloff: RollOff | None = field(default=None)
 
     def __post_init__(self) -> None:
         if self.input not in (DISPLACEMENT, VELOCITY):
@@ -261,7 +265,7 @@ class ChannelFilter:
 
 
 def channel_filter(order: float, *, band: Sequence[float] = (0.1, 100.0),
-                   sections: int = 9) -> ChannelFilter:
+                   sections: int = 9, rolloff: RollOff | None = None) -> ChannelFilter:
     """Realise the channel ``D^order`` of a displacement signal, ``0 <= order < 2``.
 
     - ``order == 0``: the displacement itself (``D = 1``, no states);
@@ -276,6 +280,10 @@ def channel_filter(order: float, *, band: Sequence[float] = (0.1, 100.0),
         Channel order (a ``fractions.Fraction`` is fine).
     band, sections
         As in :func:`oustaloup` (ignored for the integer orders).
+    rolloff : RollOff, optional
+        A low-pass after the filter (:func:`fsf_opt.model.rolloff.cascade`); then every
+        channel, the integer ones included, has ``rolloff.order`` more states and no
+        feedthrough.
 
     Returns
     -------
@@ -289,16 +297,17 @@ def channel_filter(order: float, *, band: Sequence[float] = (0.1, 100.0),
     k = _check_order(order, "order", 0.0, 2.0, closed_lo=True)
     wb, wh = _check_band(band)
     n = _check_sections(sections)
-    empty = dict(A=np.zeros((0, 0)), B=np.zeros((0, 1)), C=np.zeros((1, 0)),
-                 D=np.ones((1, 1)))
-    if k == 0.0:
-        return ChannelFilter(order=k, input=DISPLACEMENT, **empty)
-    if k == 1.0:
-        return ChannelFilter(order=k, input=VELOCITY, **empty)
     signal = DISPLACEMENT if k < 1.0 else VELOCITY
-    rational = oustaloup(k if k < 1.0 else k - 1.0, band=(wb, wh), sections=n)
-    A, B, C, D = rational.state_space()
-    return ChannelFilter(order=k, input=signal, A=A, B=B, C=C, D=D, rational=rational)
+    rational = None
+    if k in (0.0, 1.0):  # the displacement or the velocity itself
+        A, B, C, D = np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), np.ones((1, 1))
+    else:
+        rational = oustaloup(k if k < 1.0 else k - 1.0, band=(wb, wh), sections=n)
+        A, B, C, D = rational.state_space()
+    if rolloff is not None:
+        A, B, C, D = cascade(A, B, C, D, rolloff)
+    return ChannelFilter(order=k, input=signal, A=A, B=B, C=C, D=D, rational=rational,
+                         rolloff=rolloff)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -344,7 +353,7 @@ class RealisedPlant:
 
 def realise_channels(A: object, B: object, C_disp: object, C_vel: object,
                      orders: Sequence[float], *, band: Sequence[float] = (0.1, 100.0),
-                     sections: int = 9) -> RealisedPlant:
+                     sections: int = 9, rolloff: RollOff | None = None) -> RealisedPlant:
     """Augment ``x' = A x + B u`` with a realised channel ``D^order_i`` per output.
 
     Channel ``i`` measures ``D^orders[i]`` of the displacement ``C_disp[i] @ x``,
@@ -364,6 +373,8 @@ def realise_channels(A: object, B: object, C_disp: object, C_vel: object,
         Channel orders in ``[0, 2)``.
     band, sections
         Oustaloup band and sections (:func:`oustaloup`).
+    rolloff : RollOff, optional
+        A low-pass after every channel filter (:func:`channel_filter`).
 
     Returns
     -------
@@ -385,7 +396,8 @@ def realise_channels(A: object, B: object, C_disp: object, C_vel: object,
         raise InputError("`orders` must list at least one channel; got none")
     C_disp = as_matrix(C_disp, "C_disp", shape=(p, n))
     C_vel = as_matrix(C_vel, "C_vel", shape=(p, n))
-    filters = tuple(channel_filter(k, band=band, sections=sections) for k in orders)
+    filters = tuple(channel_filter(k, band=band, sections=sections, rolloff=rolloff)
+                    for k in orders)
     nf = sum(f.n_states for f in filters)
     Aa = np.zeros((n + nf, n + nf))
     Aa[:n, :n] = A

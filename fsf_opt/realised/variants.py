@@ -16,6 +16,9 @@ ABE beam's shipped band ends at 1e4 rad/s, below its 57 and 80 krad/s modes).
   FE mode (:func:`covering_band`), with at least the design's sections per decade;
 - ``2x sections``: the design's band with twice the sections;
 - ``wider band``: the design's band widened by a decade at each end, same density;
+- ``without roll-off``: when the design has a roll-off (:mod:`fsf_opt.model.rolloff`), the
+  same gain with the low-pass removed: the roll-off's price in ``J`` (``rolloff_cost``), not
+  a realisation variant (it is part of the controller), so it decides no dependence;
 
 and calls the design **realisation-dependent** when a variant's stability differs from the
 design's own realisation or its ``J/J_lqr`` differs by more than ``tol`` (1 %) beyond the
@@ -34,9 +37,10 @@ import numpy as np
 from fsf_opt._errors import FsfError, InputError
 from fsf_opt.model.problem import Problem
 from fsf_opt.model.problem_sections import MAX_SECTIONS
+from fsf_opt.model.rolloff import parse_rolloff
 
-__all__ = ["DEPENDENCE_TOL", "compare_realisations", "covering_band", "dependence_verdict",
-           "describe_variant", "design_realisation", "format_realisations", "override_realisation",
+__all__ = ["DEPENDENCE_TOL", "NO_ROLLOFF", "compare_realisations", "covering_band",
+           "dependence_verdict", "describe_variant", "design_realisation", "format_realisations", "override_realisation",
            "parse_band", "realisation_variants", "with_realisation"]
 
 #: Relative change of ``J/J_lqr`` above which a design is realisation-dependent.
@@ -46,6 +50,8 @@ DEPENDENCE_TOL = 0.01
 MAX_VARIANT_STATES = 700
 #: Decades between a band edge and the first (last) FE mode of a covering band.
 COVER_DECADES = 1.0
+#: Name of the variant without the design's roll-off (its price, not a dependence).
+NO_ROLLOFF = "without roll-off"
 
 
 def covering_band(problem: Problem, decades: float = COVER_DECADES) -> tuple[float, float]:
@@ -87,8 +93,11 @@ def parse_band(text: str, problem: Problem | None = None,
     return lo, hi
 
 
-def with_realisation(problem: Problem, band=None, sections: int | None = None) -> Problem:
-    """``problem`` with another Oustaloup band (a pair or ``"auto"``) and/or sections.
+def with_realisation(problem: Problem, band=None, sections: int | None = None,
+                     rolloff=...) -> Problem:
+    """``problem`` with another Oustaloup band (a pair or ``"auto"``), sections and/or
+    roll-off (:func:`fsf_opt.model.rolloff.parse_rolloff` forms; ``None`` removes it, the
+    default ``...`` keeps the problem's).
 
     Raises
     ------
@@ -109,13 +118,18 @@ def with_realisation(problem: Problem, band=None, sections: int | None = None) -
             raise InputError(f"`sections` must be an integer in [1, {MAX_SECTIONS}]; "
                              f"got {sections!r}")
         new["sections"] = int(sections)
+    if rolloff is not ...:
+        new["rolloff"] = parse_rolloff(rolloff, "--rolloff")
     return dataclasses.replace(problem, **new) if new else problem
 
 
-def override_realisation(problem: Problem, band=None, sections: int | None = None) -> Problem:
-    """``fsf-opt design --band B --sections N``: :func:`with_realisation`, except that a band
-    given without sections keeps the problem file's sections per decade (``--band auto`` on
-    abe_beam: 15 sections over 5 decades -> 18 over the 5.8 decades of its FE modes)."""
+def override_realisation(problem: Problem, band=None, sections: int | None = None,
+                         rolloff=...) -> Problem:
+    """``fsf-opt design --band B --sections N --rolloff R``: :func:`with_realisation`, except
+    that a band given without sections keeps the problem file's sections per decade
+    (``--band auto`` on abe_beam: 15 sections over 5 decades -> 18 over the 5.8 decades of
+    its FE modes)."""
+    problem = with_realisation(problem, rolloff=rolloff)
     if band is None or sections is not None:
         return with_realisation(problem, band, sections)
     new = with_realisation(problem, band)
@@ -124,8 +138,10 @@ def override_realisation(problem: Problem, band=None, sections: int | None = Non
 
 
 def design_realisation(problem: Problem, design) -> Problem:
-    """``problem`` with the band and sections recorded in ``design.objective`` (the
-    realisation the design was made and scored on), else ``problem`` itself."""
+    """``problem`` with the band, sections and roll-off recorded in ``design.objective``
+    (the realisation the design was made and scored on), else ``problem`` itself.  A
+    design scored by fsf-opt (``objective["band"]`` present) without ``"rolloff"`` had
+    none."""
     obj = getattr(design, "objective", None) or {}
     band, sections = obj.get("band"), obj.get("sections")
     try:
@@ -133,7 +149,8 @@ def design_realisation(problem: Problem, design) -> Problem:
     except TypeError:
         ok_band = False
     return with_realisation(problem, tuple(band) if ok_band else None,
-                            sections if isinstance(sections, int) else None)
+                            sections if isinstance(sections, int) else None,
+                            obj.get("rolloff") if ok_band else ...)
 
 
 def _density(band, sections: int) -> float:
@@ -158,10 +175,13 @@ def realisation_variants(problem: Problem, own: Problem) -> list[tuple[str, Prob
                                                                   own.sections))),
             ("2x sections", with_realisation(own, None, min(2 * own.sections, MAX_SECTIONS))),
             ("wider band", with_realisation(own, wide, _sized(wide, density, own.sections)))]
+    if own.rolloff is not None:
+        rows.append((NO_ROLLOFF, with_realisation(own, rolloff=None)))
     out: list[tuple[str, Problem]] = []
     for name, p in rows:
         same = [i for i, (_, q) in enumerate(out)   # equal up to eigensolver rounding
-                if q.sections == p.sections and np.allclose(q.band, p.band, rtol=1e-9, atol=0)]
+                if q.sections == p.sections and q.rolloff == p.rolloff
+                and np.allclose(q.band, p.band, rtol=1e-9, atol=0)]
         if same:
             out[same[0]] = (f"{out[same[0]][0]} = {name}", out[same[0]][1])
         else:
@@ -172,7 +192,8 @@ def realisation_variants(problem: Problem, own: Problem) -> list[tuple[str, Prob
 def _evaluate(name: str, problem: Problem, design) -> dict:
     from fsf_opt.realised.evaluate import objective
 
-    row = {"name": name, "band": list(problem.band), "sections": problem.sections}
+    row = {"name": name, "band": list(problem.band), "sections": problem.sections,
+           "rolloff": None if problem.rolloff is None else problem.rolloff.to_json()}
     try:
         obj = objective(problem, design)
     except FsfError as exc:
@@ -189,7 +210,7 @@ def _evaluate(name: str, problem: Problem, design) -> dict:
 
 def _breaks(ref: dict, row: dict, tol: float) -> str | None:
     """Why ``row`` differs from the design's own realisation ``ref`` (None: it does not)."""
-    if "error" in row or "error" in ref:
+    if "error" in row or "error" in ref or row["name"] == NO_ROLLOFF:
         return None
     if row["stable"] != ref["stable"]:
         state = "stable" if row["stable"] else (
@@ -206,7 +227,10 @@ def _breaks(ref: dict, row: dict, tol: float) -> str | None:
 
 
 def _where(row: dict) -> str:
-    return f"[{row['band'][0]:.4g}, {row['band'][1]:.4g}] rad/s, {row['sections']} sections"
+    roll = row.get("rolloff")
+    tail = f", roll-off {roll['frequency']:.4g} rad/s order {roll['order']}" if roll else ""
+    return (f"[{row['band'][0]:.4g}, {row['band'][1]:.4g}] rad/s, {row['sections']} "
+            f"sections{tail}")
 
 
 def _largest_loop(design, variants) -> int:
@@ -215,7 +239,9 @@ def _largest_loop(design, variants) -> int:
     frac = sum(1 for c in design.channels if Fraction(c.order).denominator != 1)
     p = variants[0][1]
     visco = 0 if p.structure.K_V is None else p.structure.n_dof
-    return 2 * p.structure.n_dof + max(q.sections for _, q in variants) * (frac + visco)
+    roll = max((q.rolloff.order for _, q in variants if q.rolloff is not None), default=0)
+    return (2 * p.structure.n_dof + max(q.sections for _, q in variants) * (frac + visco)
+            + roll * len(design.channels))
 
 
 def compare_realisations(problem: Problem, design, *, own: Problem | None = None,
@@ -257,11 +283,26 @@ def compare_realisations(problem: Problem, design, *, own: Problem | None = None
     rows = [_evaluate(name, p, design) for name, p in variants]
     ref = rows[0]
     breaks = [b for b in (_breaks(ref, r, tol) for r in rows[1:]) if b]
-    finite = [r["ratio"] for r in rows if "error" not in r and r["stable"]]
+    finite = [r["ratio"] for r in rows
+              if "error" not in r and r["stable"] and r["name"] != NO_ROLLOFF]
     spread = (max(abs(x / ref["ratio"] - 1.0) for x in finite)
               if finite and "error" not in ref and ref["stable"] else None)
     return {"variants": rows, "dependent": bool(breaks), "breaks": breaks,
-            "spread": spread, "tol": tol}
+            "spread": spread, "tol": tol, "rolloff_cost": _rolloff_cost(ref, rows)}
+
+
+def _rolloff_cost(ref: dict, rows: list[dict]) -> dict | None:
+    """What the roll-off costs: ``J/J_lqr`` with it (the design's own) and without it
+    (``None`` when the design has no roll-off); ``change`` is ``None`` when either loop
+    is unstable or not evaluated."""
+    row = next((r for r in rows if r["name"] == NO_ROLLOFF), None)
+    if row is None:
+        return None
+    ok = all("error" not in r and r["stable"] for r in (ref, row))
+    return {"with": ref.get("ratio") if "error" not in ref else None,
+            "without": row.get("ratio") if "error" not in row else None,
+            "without_stable": row.get("stable"),
+            "change": ref["ratio"] / row["ratio"] - 1.0 if ok else None}
 
 
 def describe_variant(row: dict) -> str:
@@ -275,7 +316,23 @@ def describe_variant(row: dict) -> str:
 
 
 def dependence_verdict(summary: dict) -> str:
-    """``realisation-dependent: <what breaks it>`` or ``realisation-independent (...)``."""
+    """``realisation-dependent: <what breaks it>`` or ``realisation-independent (...)``,
+    then the roll-off's price when the design has one."""
+    cost = summary.get("rolloff_cost")
+    verdict = _dependence(summary)
+    if not cost:
+        return verdict
+    if cost["change"] is not None:
+        price = (f"J/J_lqr {cost['with']:.6g} with it, {cost['without']:.6g} for the same "
+                 f"gain without it ({100 * cost['change']:+.3g} %)")
+    elif cost["without_stable"] is False:
+        price = "the same gain without it gives an unstable realised loop"
+    else:
+        price = "not evaluated"
+    return f"{verdict}; roll-off: {price}"
+
+
+def _dependence(summary: dict) -> str:
     if summary.get("skipped"):
         return f"variants not evaluated: {summary['skipped']}"
     if summary["dependent"]:
