@@ -40,8 +40,9 @@ from fsf_opt.model.problem_sections import MAX_SECTIONS
 from fsf_opt.model.rolloff import parse_rolloff
 
 __all__ = ["DEPENDENCE_TOL", "NO_ROLLOFF", "compare_realisations", "covering_band",
-           "dependence_verdict", "describe_variant", "design_realisation", "format_realisations", "override_realisation",
-           "parse_band", "realisation_variants", "with_realisation"]
+           "dependence_verdict", "describe_variant", "design_realisation",
+           "format_realisations", "override_realisation", "parse_band", "realisation_variants",
+           "with_realisation"]
 
 #: Relative change of ``J/J_lqr`` above which a design is realisation-dependent.
 DEPENDENCE_TOL = 0.01
