@@ -186,3 +186,14 @@ def test_compare_without_rolloff_has_no_price_row():
     d = transform_baseline(p).design
     s = compare_realisations(p, d)
     assert s["rolloff_cost"] is None and NO_ROLLOFF not in [r["name"] for r in s["variants"]]
+
+
+def test_truth_model_keeps_the_designs_realisation():
+    """The truth model is the same controller on another structure: band, sections and
+    roll-off come from the design's realisation, not from the problem file."""
+    from fsf_opt.model.truth import truth_problem
+
+    p = with_realisation(load_problem("abe_beam_realistic"), (1.0, 1e6), 12, "3e5,2")
+    truth, labels = truth_problem(p)
+    assert truth.structure.n_dof > p.structure.n_dof and labels["y5"] != "y5"
+    assert (truth.band, truth.sections, truth.rolloff) == ((1.0, 1e6), 12, RollOff(3e5, 2))

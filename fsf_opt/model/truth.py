@@ -18,6 +18,7 @@ same structure on which its loops are certified too:
 from __future__ import annotations
 
 import copy
+import dataclasses
 import re
 from pathlib import Path
 
@@ -38,6 +39,9 @@ def _fine_label(label: str, k: int) -> str:
 def truth_problem(problem: Problem) -> tuple[Problem, dict[str, str]]:
     """The truth model of ``problem`` and the map of its DOF labels (coarse -> truth).
 
+    The truth model keeps ``problem``'s realisation (Oustaloup band, sections, roll-off):
+    the controller is the same, only the structure differs.
+
     Raises
     ------
     ProblemFileError
@@ -48,7 +52,14 @@ def truth_problem(problem: Problem) -> tuple[Problem, dict[str, str]]:
     if spec is None:
         raise ProblemFileError(f"problem {problem.name!r} declares no `uncertainty.truth`")
     if "elements" in spec:
-        return _refined(problem, spec["factor"])
+        truth, labels = _refined(problem, spec["factor"])
+    else:
+        truth, labels = _from_file(problem, unc, spec)
+    return dataclasses.replace(truth, band=problem.band, sections=problem.sections,
+                               rolloff=problem.rolloff), labels
+
+
+def _from_file(problem: Problem, unc, spec: dict) -> tuple[Problem, dict[str, str]]:
     base = Path(unc.path).parent if unc.path else Path.cwd()
     try:
         truth = load_problem(str(base / spec["file"]))
