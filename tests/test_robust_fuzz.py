@@ -130,3 +130,81 @@ def test_verdict_agrees_with_the_exact_spectrum(seed, k, floor, offset):
         assert v["verdict"] in ("not robust", "inconclusive"), (v, least)
     if least < floor - 1e-6:
         assert v["verdict"] != "robust", (v, least)
+
+
+def _ideal_case(rng: np.random.Generator):
+    """A random 3-DOF structure, four fractional channels (orders 0, 1/2, 1, 3/2) of one
+    non-collocated sensor, random gains; the ideal loop over a scaling of the masses and of one random
+    part of the stiffness (``K(q) = K + (q_K - 1) K_part``)."""
+    from fsf_opt.fractional.design import Design
+    from fsf_opt.model.problem import problem_from_dict
+    from fsf_opt.model.uncertainty import Parameter, Uncertainty
+    from verification._affine_loop import ideal_affine_loop
+
+    N = N_DOF
+    X = rng.normal(size=(N, N))
+    K = 10.0 * (X @ X.T / N + np.eye(N))
+    M = np.diag(rng.uniform(0.5, 1.5, size=N))
+    C = 0.01 * K + 0.05 * M                     # light Rayleigh damping
+    data = {"structure": {"kind": "matrices", "M": M.tolist(), "K": K.tolist(),
+                          "C": C.tolist(), "D": [[1.0], [0.0], [0.0]], "dof_labels": ["w1", "w2", "w3"],
+                          "actuator_labels": ["u1"]},
+            "weights": {"R": 1.0}}
+    problem = problem_from_dict(data, name="fuzz")
+    sensor = ("w2", "w3")[int(rng.integers(0, 2))]      # non-collocated
+    gains = list(rng.normal(scale=(1.0, 0.5, 0.3, 0.05)))
+    design = Design(problem="fuzz", method="user",
+                    channels=[(sensor, o) for o in ("0", "1/2", "1", "3/2")], gain=[gains])
+    Y = rng.normal(size=(N, N))
+    K_part = 5.0 * (Y @ Y.T / N)                 # one stiffness part and the masses
+    unc = Uncertainty(parameters=(
+        Parameter(name="K", nominal=1.0, low=1.0, high=1.0, dK=K_part),
+        Parameter(name="M", nominal=1.0, low=1.0, high=1.0, dM=M)))
+    return ideal_affine_loop(problem, design, unc), unc.nominal()
+
+
+def _ideal_margin(loop: AffineLoop, q, floor: float) -> float:
+    from verification._robust_box import required_angle
+
+    lam = np.linalg.eigvals(loop.matrix(np.asarray(q, float)))
+    return float(np.min(np.abs(np.angle(lam))) - required_angle("ideal", loop.order, floor))
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_ideal_loop_verdict_agrees_with_the_exact_sector_test(seed):
+    """The same check on the fractional (ideal) loop: Matignon's sector with the floor."""
+    rng = np.random.default_rng(2000 + seed)
+    floor, offset = (0.0, 0.005)[seed % 2], (-0.01, 0.01, -0.002, 0.002)[(seed // 2) % 4]
+    for _ in range(400):
+        loop, q0 = _ideal_case(rng)
+        if _ideal_margin(loop, q0, floor) <= 0:
+            continue
+        d = rng.uniform(0.3, 0.9, size=2) * rng.choice([-1.0, 1.0], size=2)
+        ts = np.linspace(0.0, 1.0, 41)
+        vals = [_ideal_margin(loop, q0 + t * d, floor) for t in ts]
+        cross = np.nonzero(np.array(vals) <= 0)[0]
+        if cross.size and np.all(q0 + ts[cross[0]] * d > 0.05):
+            break
+    else:
+        raise AssertionError("no random ideal loop met the floor on its diagonal")
+    a, b = ts[cross[0] - 1], ts[cross[0]]
+    for _ in range(60):
+        mid = 0.5 * (a + b)
+        a, b = (mid, b) if _ideal_margin(loop, q0 + mid * d, floor) > 0 else (a, mid)
+    far, near = q0 + b * (1 + offset) * d, q0 - 0.1 * b * d
+    lo, hi = np.minimum(near, far), np.maximum(near, far)
+    v = loop_verdict(loop, lo, hi, ("M", "K"), floor=floor, max_cpu=3.0, max_boxes=3000)
+    grid = [np.array(p) for p in itertools.product(*[np.linspace(x, y, 21)
+                                                   for x, y in zip(lo, hi, strict=True)])]
+    worst = min(_ideal_margin(loop, p, floor) for p in grid)
+    stab = min(_ideal_margin(loop, p, 0.0) for p in grid)
+    if v["verdict"] == "robust":
+        assert worst >= -1e-9, (v, worst)
+    if v["verdict"] == "marginal":
+        assert stab >= -1e-9, (v, stab)
+    if v["verdict"] == "not robust":
+        q = np.array([v["worst_point"]["M"], v["worst_point"]["K"]])
+        assert np.all(q >= lo - 1e-12) and np.all(q <= hi + 1e-12)
+        assert _ideal_margin(loop, q, 0.0) < 0, v
+    if stab < -1e-6:
+        assert v["verdict"] in ("not robust", "inconclusive"), (v, stab)
