@@ -11,6 +11,9 @@ worst of them.  The verdicts must agree with it:
 * ``robust`` only if no sampled point has a pole below the floor;
 * ``not robust`` only with a reported point that is unstable by the exact eigen test;
 * ``marginal`` only if every sampled point is stable.
+
+The same is checked on the ideal fractional loop (base order 1/2, Matignon's sector with
+the floor) of random lightly damped 3-DOF structures with a non-collocated sensor.
 """
 
 from __future__ import annotations
@@ -134,8 +137,8 @@ def test_verdict_agrees_with_the_exact_spectrum(seed, k, floor, offset):
 
 def _ideal_case(rng: np.random.Generator):
     """A random 3-DOF structure, four fractional channels (orders 0, 1/2, 1, 3/2) of one
-    non-collocated sensor, random gains; the ideal loop over a scaling of the masses and of one random
-    part of the stiffness (``K(q) = K + (q_K - 1) K_part``)."""
+    non-collocated sensor, random gains; the ideal loop over a scaling of the masses and
+    of one random part of the stiffness (``K(q) = K + (q_K - 1) K_part``)."""
     from fsf_opt.fractional.design import Design
     from fsf_opt.model.problem import problem_from_dict
     from fsf_opt.model.uncertainty import Parameter, Uncertainty
@@ -147,8 +150,8 @@ def _ideal_case(rng: np.random.Generator):
     M = np.diag(rng.uniform(0.5, 1.5, size=N))
     C = 0.01 * K + 0.05 * M                     # light Rayleigh damping
     data = {"structure": {"kind": "matrices", "M": M.tolist(), "K": K.tolist(),
-                          "C": C.tolist(), "D": [[1.0], [0.0], [0.0]], "dof_labels": ["w1", "w2", "w3"],
-                          "actuator_labels": ["u1"]},
+                          "C": C.tolist(), "D": [[1.0], [0.0], [0.0]],
+                          "dof_labels": ["w1", "w2", "w3"], "actuator_labels": ["u1"]},
             "weights": {"R": 1.0}}
     problem = problem_from_dict(data, name="fuzz")
     sensor = ("w2", "w3")[int(rng.integers(0, 2))]      # non-collocated
