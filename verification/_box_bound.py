@@ -60,6 +60,29 @@ def _mul(a: np.ndarray, ea: np.ndarray | float, b: np.ndarray, eb: np.ndarray | 
     return c, r * (1 + 4 * _gam(a.shape[1]))
 
 
+def centre_parts(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray):
+    """``c, w, M_c, F_c, eM, eF``: a floating-point centre ``c`` and half-widths ``w``
+    with ``[lo, hi]`` inside ``[c - w, c + w]`` (``w`` rounded up from
+    ``max(hi - c, c - lo)``: ``c`` itself is rounded), and ``M(c)``, ``F(c)`` computed in
+    floating point with entrywise radii ``eM``, ``eF`` of their rounding errors
+    (``|fl(sum_j a_j x_j) - sum_j a_j x_j| <= gamma_m sum_j |a_j x_j|``, Higham 2002,
+    §3.1, with the rounded offsets ``c_k - q0_k`` counted as one more operation)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    c = 0.5 * (lo + hi)
+    w = np.maximum(hi - c, c - lo)
+    w = np.nextafter(w * (1 + 4 * _U), np.inf)
+    Mc, Fc = loop.parts(c)
+    d = np.abs(c - loop.q0) * (1 + 2 * _U)
+    g = _gam(2 * len(loop.Mk) + 2)
+    eM, eF = np.abs(loop.M0), np.abs(loop.F0)
+    for dk, Mk, Fk in zip(d, loop.Mk, loop.Fk, strict=True):
+        if Mk is not None:
+            eM = eM + dk * np.abs(Mk)
+        if Fk is not None:
+            eF = eF + dk * np.abs(Fk)
+    return c, w, Mc, Fc, g * eM, g * eF
+
+
 @dataclass(frozen=True)
 class BoxBound:
     """``V^-1 A(q) V = Lambda + sum delta_k Phi_k + Z``, ``|Z| <= Zbar``, on one box.
@@ -82,6 +105,11 @@ class BoxBound:
     psi
         ``(n, K, K)`` second-order centre motion ``sum_kl delta_k delta_l psi_ikl``
         (:mod:`verification._box_taylor`), or ``None`` (first order only).
+    coupling
+        ``(n, K)`` share of parameter ``k`` in the radius of disk ``i`` (first order:
+        ``w_k sum_j |Phi_k,ij|``; second order: ``w_k sum_j |Phi_k,ij| Ebar_ji /
+        |lambda_i - lambda_j|``), or ``None``; only the choice of the axis to split
+        uses it, never the proof.
     """
 
     lam: np.ndarray
@@ -91,6 +119,7 @@ class BoxBound:
     off: np.ndarray
     ok: bool = True
     psi: np.ndarray | None = None
+    coupling: np.ndarray | None = None
 
     def quad_min(self, e: complex) -> np.ndarray:
         """Lower bound of ``Im(e sum_kl delta_k delta_l psi_ikl)`` over the box, per ``i``:
@@ -113,10 +142,7 @@ class BoxBound:
 
 def box_bound(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray) -> BoxBound:
     """The rigorous decomposition of ``A(q)`` over the box ``[lo, hi]`` (module docstring)."""
-    c = 0.5 * (lo + hi)
-    w = 0.5 * (hi - lo)
-    w = np.nextafter(w, np.inf) * (1 + 4 * _U)   # covers the rounding of c and w
-    Mc, Fc = loop.parts(c)
+    c, w, Mc, Fc, eMc, eFc = centre_parts(loop, lo, hi)
     Minv = np.linalg.inv(Mc)
     Xc = Minv @ Fc
     Ac = loop.A_fix.copy()
@@ -129,8 +155,9 @@ def box_bound(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray) -> BoxBound:
     WV, eWV = _mul(Wm, 0.0, V, 0.0)
     Ebar = np.abs(WV - np.eye(n)) + eWV
     Ec_, eEc = _mul(Minv, 0.0, Mc, 0.0)
-    Hc = np.abs(Ec_ - np.eye(N)) + eEc + 2 * _U * np.abs(Ec_)   # |Minv M(c) - I|
-    X, eX = _mul(Minv, 0.0, Fc, 0.0)
+    Hc = (np.abs(Ec_ - np.eye(N)) + eEc + 2 * _U * np.abs(Ec_)   # |Minv M(c) - I|
+          + np.abs(Minv) @ eMc * (1 + 4 * _gam(N)))
+    X, eX = _mul(Minv, 0.0, Fc, eFc)
     WL, eWL = _mul(Wm[:, loop.rows], 0.0, loop.L, 0.0)
     XV, eXV = _mul(X, eX, V, 0.0)
     WfV, eWfV = _mul(*_mul(Wm, 0.0, loop.A_fix, 0.0), V, 0.0)
@@ -138,6 +165,7 @@ def box_bound(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray) -> BoxBound:
     D0 = WfV + T1 - np.diag(lam)
     Zbar = np.abs(D0) + eWfV + eT1 + 2 * _U * (np.abs(WfV) + np.abs(T1))
     phi = np.zeros((n, K), complex)
+    coup = np.zeros((n, K))
     off = np.zeros((n, n))
     H1 = np.zeros((N, N))
     GV = np.zeros((N, n))
@@ -157,6 +185,7 @@ def box_bound(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray) -> BoxBound:
         Ph, ePh = _mul(WL, eWL, Y, eY)
         phi[:, k] = np.diag(Ph)
         off += w[k] * np.abs(Ph)
+        coup[:, k] = w[k] * (np.abs(Ph).sum(axis=1) - np.abs(phi[:, k]))
         Zbar += w[k] * ePh
     Hbar = (Hc + H1) * (1 + 4 * _U * N)
     h = float(np.max(np.sum(Hbar, axis=1)))
@@ -179,4 +208,4 @@ def box_bound(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray) -> BoxBound:
     zdiag = np.diag(Zbar).copy()
     off = off + Zbar
     np.fill_diagonal(off, 0.0)
-    return BoxBound(lam=lam, phi=phi, w=w, zdiag=zdiag, off=off)
+    return BoxBound(lam=lam, phi=phi, w=w, zdiag=zdiag, off=off, coupling=coup)

@@ -58,7 +58,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ._affine_loop import AffineLoop
-from ._box_bound import _U, BoxBound, _gam, _mul
+from ._box_bound import _U, BoxBound, _gam, _mul, centre_parts
 
 #: Pairs closer than this multiple of their coupling stay coupled (not decoupled by S).
 CLUSTER = 4.0
@@ -89,9 +89,8 @@ def _inv_bound(Xbar: np.ndarray) -> np.ndarray | None:
     return (np.eye(n) + Xbar + tail) * (1 + 4 * _gam(n))
 
 
-def _centre(loop: AffineLoop, c: np.ndarray):
-    """Centre data: ``M_c``, ``F_c``, ``Minv``, balanced eigen-decomposition of ``A(c)``."""
-    Mc, Fc = loop.parts(c)
+def _centre(loop: AffineLoop, Mc: np.ndarray, Fc: np.ndarray):
+    """Centre data: ``Minv``, balanced eigen-decomposition of ``A(c)``."""
     Minv = np.linalg.inv(Mc)
     Ac = loop.A_fix.copy()
     Ac[loop.rows] += loop.L @ (Minv @ Fc)
@@ -100,18 +99,20 @@ def _centre(loop: AffineLoop, c: np.ndarray):
     s = np.sqrt(np.linalg.norm(Wm, axis=1) / np.linalg.norm(V, axis=0))
     s = 2.0 ** np.round(np.log2(s))                       # exact scaling
     V, Wm = V * s[None, :], Wm / s[:, None]
-    return Mc, Fc, Minv, lam, V, Wm
+    return Minv, lam, V, Wm
 
 
-def _model(loop: AffineLoop, c: np.ndarray, w: np.ndarray):
+def _model(loop: AffineLoop, cp: tuple, w: np.ndarray):
     """``lam, V, Phi, ePhi, Psi, ePsi, Zbar``: the Taylor model of ``W A(q) V`` (item 1),
     ``Zbar`` bounding ``D_0``, the rounding and the third-order remainder (before the
     ``(I+E)^-1`` of ``W ~ V^-1``, which the caller applies)."""
-    Mc, Fc, Minv, lam, V, Wm = _centre(loop, c)
+    Mc, Fc, eMc, eFc = cp
+    Minv, lam, V, Wm = _centre(loop, Mc, Fc)
     n, N, K = V.shape[0], Mc.shape[0], len(loop.Mk)
     Ec_, eEc = _mul(Minv, 0.0, Mc, 0.0)
-    Hc = np.abs(Ec_ - np.eye(N)) + eEc + 2 * _U * np.abs(Ec_)
-    X, eX = _mul(Minv, 0.0, Fc, 0.0)
+    Hc = (np.abs(Ec_ - np.eye(N)) + eEc + 2 * _U * np.abs(Ec_)
+          + np.abs(Minv) @ eMc * (1 + 4 * _gam(N)))
+    X, eX = _mul(Minv, 0.0, Fc, eFc)
     XV, eXV = _mul(X, eX, V, 0.0)
     WL, eWL = _mul(Wm[:, loop.rows], 0.0, loop.L, 0.0)
     WfV, eWfV = _mul(*_mul(Wm, 0.0, loop.A_fix, 0.0), V, 0.0)
@@ -184,10 +185,9 @@ def _decoupling(lam: np.ndarray, Phi: list, w: np.ndarray):
 def taylor_bound(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray) -> BoxBound:
     """The second-order rigorous decomposition of ``A(q)`` over ``[lo, hi]`` (module
     docstring): a :class:`~verification._box_bound.BoxBound` with ``psi`` set."""
-    c = 0.5 * (lo + hi)
-    w = np.nextafter(0.5 * (hi - lo), np.inf) * (1 + 4 * _U)
+    c, w, *cp = centre_parts(loop, lo, hi)
     K = len(loop.Mk)
-    got = _model(loop, c, w)
+    got = _model(loop, tuple(cp), w)
     n = loop.A_fix.shape[0]
     if got is None:
         return BoxBound(np.zeros(n), np.zeros((n, K)), w, np.full(n, np.inf),
@@ -222,6 +222,7 @@ def _decoupled(lam, Phi, Psi, Z, w) -> BoxBound:
     C2 = np.zeros((n, n))
     rnd = np.zeros((n, n))
     Qbar = np.zeros((n, n))
+    Dbar = np.zeros((n, n))
     for k in range(K):
         for l in range(K):
             ww = w[k] * w[l]
@@ -237,6 +238,7 @@ def _decoupled(lam, Phi, Psi, Z, w) -> BoxBound:
             rnd += ww * (ea + eb + ed + 4 * _U * (np.abs(p2) + np.abs(d) + np.abs(comm)))
             psi[:, k, l] = np.diag(p2)
             P2bar += ww * np.abs(p2)
+            Dbar += ww * (np.abs(d) + ed)
     QZ = Qbar + Z
     CQZ = QZ @ Sbar + Sbar @ QZ
     Bs = Odec + Rbar + C2 + CQZ
@@ -244,9 +246,36 @@ def _decoupled(lam, Phi, Psi, Z, w) -> BoxBound:
     if inv is None:
         return BoxBound(lam, np.zeros((n, K)), w, np.full(n, np.inf),
                         np.full((n, n), np.inf), ok=False)
-    rest = Z + Rbar + CQZ + Sbar @ (Rbar + C2 + CQZ) + Sbar @ (Sbar @ (inv @ Bs)) + rnd
+    SC = Sbar @ (Rbar + C2 + CQZ)
+    rest = Z + Rbar + CQZ + SC + _third(Sbar, inv, Bs, Dbar, SC) + rnd
     rest = rest * (1 + 16 * _gam(n))
     phi = np.stack([np.diag(P) for P in Phi], axis=1)
     off = Okeep + P2bar + rest
     np.fill_diagonal(off, 0.0)
-    return BoxBound(lam=lam, phi=phi, w=w, zdiag=np.diag(rest).copy(), off=off, psi=psi)
+    return BoxBound(lam=lam, phi=phi, w=w, zdiag=np.diag(rest).copy(), off=off, psi=psi,
+                    coupling=_coupling(lam, Phi, w, dec))
+
+
+def _third(Sbar, inv, Bs, Dbar, SC) -> np.ndarray:
+    """Bound of ``|S^2 (I+S)^-1 X|``, ``X = [B_0, S] = -E_d + R + [E, S] + [Q+Z, S]``
+    (``|X| <= Bs``, ``|S X + ...|`` as in :func:`_decoupled`): the smaller of
+    ``Sbar^2 inv Bs`` and, from ``S^2 (I+S)^-1 = S^2 - S^3 (I+S)^-1``,
+    ``Sbar |S E_d| + Sbar (Sbar (R + [E,S] + [Q+Z,S])) + Sbar^3 inv Bs``, where
+    ``|S E_d| <= Dbar = sum_kl w_k w_l |S_k E_d,l|`` keeps the cancellation of one
+    product (both are entrywise bounds of the same matrix, so their minimum is one)."""
+    t = Sbar @ (inv @ Bs)
+    old = Sbar @ t
+    new = Sbar @ Dbar + Sbar @ SC + Sbar @ (Sbar @ t)
+    return np.minimum(old, new)
+
+
+def _coupling(lam, Phi, w, dec) -> np.ndarray:
+    """``(n, K)`` share of each parameter in the radii (:class:`BoxBound`): first order
+    for the pairs left coupled, ``|Phi_k,ij| Ebar_ji / gap`` for the decoupled ones."""
+    Ebar = sum(wk * np.abs(P) for wk, P in zip(w, Phi, strict=True))
+    np.fill_diagonal(Ebar, 0.0)
+    gap = np.abs(lam[None, :] - lam[:, None])
+    fac = np.where(dec, Ebar.T / np.where(dec, gap, 1.0), 1.0)
+    np.fill_diagonal(fac, 0.0)
+    return np.stack([wk * np.sum(np.abs(P) * fac, axis=1) for wk, P in zip(w, Phi, strict=True)],
+                    axis=1)

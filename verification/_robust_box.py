@@ -178,6 +178,7 @@ class BoxResult:
     cpu_s: float = 0.0
     reason: str = ""
     proved_boxes: int = 0   # sub-boxes proved (the others were split or are left)
+    proved_fraction: float = 0.0  # share of the box volume covered by proved sub-boxes
 
 
 def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
@@ -191,14 +192,17 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
     order :func:`verification._box_bound.box_bound` when that one proves the box."""
     t0 = time.process_time()
     queue = deque([(np.asarray(lo, float), np.asarray(hi, float))])
-    done, min_angle, n_ok = 0, np.inf, 0
+    done, min_angle, n_ok, frac = 0, np.inf, 0, 0.0
+    span = np.asarray(hi, float) - np.asarray(lo, float)
+    span = np.where(span > 0, span, 1.0)
     while queue:
         if done >= max_boxes or time.process_time() - t0 > max_cpu:
             why = (f"budget of {max_boxes} boxes" if done >= max_boxes
                    else f"budget of {max_cpu:g} CPU s")
             return BoxResult(False, theta, done, list(queue), min_angle,
                              time.process_time() - t0, f"{why} used up; {len(queue)} "
-                             "sub-box(es) remain unproved", n_ok)
+                             f"sub-box(es) remain unproved ({100 * frac:.3g} % of the box "
+                             "volume proved)", n_ok, frac)
         blo, bhi = queue.popleft()
         done += 1
         an, ok, fail = _try_box(taylor_bound(loop, blo, bhi) if second_order
@@ -210,18 +214,19 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
         if ok:
             min_angle = min(min_angle, proved_angle(an, lo=theta))
             n_ok += 1
+            frac += float(np.prod(np.where(bhi > blo, (bhi - blo) / span, 1.0)))
             continue
-        k = _split_axis(an.bound, fail, blo, bhi)
+        k = _split_axis(an.bound, fail, blo, bhi, theta)
         if k < 0:
             return BoxResult(False, theta, done, [(blo, bhi), *queue], min_angle,
                              time.process_time() - t0, "a sub-box cannot be split further",
-                             n_ok)
+                             n_ok, frac)
         mid = 0.5 * (blo[k] + bhi[k])
         a_hi, b_lo = bhi.copy(), blo.copy()
         a_hi[k], b_lo[k] = mid, mid
         queue.extend([(blo, a_hi), (b_lo, bhi)])
     return BoxResult(True, theta, done, [], min_angle, time.process_time() - t0,
-                     f"proved on {n_ok} sub-box(es) ({done} analysed)", n_ok)
+                     f"proved on {n_ok} sub-box(es) ({done} analysed)", n_ok, 1.0)
 
 
 def _try_box(bound: BoxBound, theta: float) -> tuple[BoxAnalysis, bool, np.ndarray]:
@@ -236,13 +241,19 @@ def _try_box(bound: BoxBound, theta: float) -> tuple[BoxAnalysis, bool, np.ndarr
     return an, ok, fail
 
 
-def _split_axis(b: BoxBound, fail: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> int:
-    """The parameter with the largest first-order effect on the failing eigenvalues."""
+def _split_axis(b: BoxBound, fail: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                theta: float = np.pi / 2) -> int:
+    """The parameter with the largest share in what the failing disks lose: their radii
+    (:attr:`BoxBound.coupling`, when known) and the first-order motion of their centres
+    towards the boundary ``|arg| = theta``; else the largest first-order motion."""
     width = hi - lo
     if not np.any(width > 1e-12 * np.maximum(1.0, np.abs(hi))):
         return -1
     if not b.ok or not np.isfinite(b.phi).all():
         score = width / np.maximum(np.abs(hi), 1e-300)
+    elif b.coupling is not None and np.isfinite(b.coupling).all():
+        toward = np.abs((b.phi[fail] * np.exp(-1j * theta)).imag) * b.w
+        score = np.sum(b.coupling[fail] + toward, axis=0)
     else:
         score = np.sum(np.abs(b.phi[fail]), axis=0) * b.w
         score = score + 1e-3 * width / np.maximum(np.abs(hi), 1e-300) * score.max(initial=0)

@@ -65,6 +65,7 @@ def loop_verdict(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, names: tuple,
     res = prove_box(loop, lo, hi, target, max_boxes=max_boxes,
                     max_cpu=max(1.0, max_cpu - (time.process_time() - t0)))
     out.update(boxes=res.boxes, boxes_proved=res.proved_boxes,
+               proved_fraction=res.proved_fraction,
                proved_damping=_damping_of(res.min_angle, loop.kind, loop.order)
                if res.proved else None,
                proved_margin_rad=(res.min_angle - theta0) if res.proved else None,

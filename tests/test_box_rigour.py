@@ -1,0 +1,107 @@
+"""Rigour of the box bounds (issue 9): the floating-point centre and half-widths cover
+the box, ``M(c)`` and ``F(c)`` are within their rounding radii (exact rational
+arithmetic), and on a 5-parameter ABE box (damping range included) every eigenvalue at
+sampled points lies in the second-order sets, one in each isolated disk."""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+from fsf_opt.fractional.design import Design
+from fsf_opt.model.problem import load_problem
+from verification._affine_loop import loops_for
+from verification._box_bound import centre_parts
+from verification._box_taylor import taylor_bound
+from verification._robust_box import _split_axis, analyse_box, perron_scaling
+
+ULP = np.finfo(float).eps
+
+
+@pytest.fixture(scope="module")
+def abe():
+    p = load_problem("abe_beam_realistic")
+    d = Design(problem=p.name, method="user", channels=[("y5", "1")], gain=[[0.05]])
+    return p, d, p.uncertainty
+
+
+def _covers(lo, hi, c, w) -> bool:
+    return all(Fraction(float(ci)) - Fraction(float(wi)) <= Fraction(float(a))
+               and Fraction(float(b)) <= Fraction(float(ci)) + Fraction(float(wi))
+               for a, b, ci, wi in zip(lo, hi, c, w, strict=True))
+
+
+def test_centre_and_widths_cover_the_box_exactly(abe):
+    p, d, unc = abe
+    loop = loops_for(p, d, unc, "ideal")["ideal"]
+    rng = np.random.default_rng(0)
+    # a few ulps wide near 1 (where a rounded centre misses the box edge), and random
+    cases = [(np.ones(5), np.ones(5) + 3 * ULP)]
+    for _ in range(30):
+        lo = rng.uniform(0.5, 2.0, 5)
+        cases.append((lo, lo + lo * 10.0 ** rng.uniform(-16, -1, 5)))
+    for lo, hi in cases:
+        c, w, *_ = centre_parts(loop, lo, hi)
+        assert _covers(lo, hi, c, w)
+    # the former half-width 0.5 (hi - lo) (1 + 4u) did not cover the first case
+    lo, hi = cases[0]
+    c = 0.5 * (lo + hi)
+    w_old = np.nextafter(0.5 * (hi - lo), np.inf) * (1 + 2 * ULP)
+    assert not _covers(lo, hi, c, w_old)
+
+
+def test_centre_matrices_within_their_rounding_radii(abe):
+    p, d, unc = abe
+    loop = loops_for(p, d, unc, "ideal")["ideal"]
+    lo, hi = unc.box()
+    c, w, Mc, Fc, eM, eF = centre_parts(loop, lo, hi)
+    rows = np.unique(np.argwhere(np.abs(loop.F0) > 0)[:, 0])[:3]
+    for i in rows:
+        for j in np.flatnonzero(loop.F0[i])[:6]:
+            exact = Fraction(float(loop.F0[i, j]))
+            for ck, qk, Fk in zip(c, loop.q0, loop.Fk, strict=True):
+                if Fk is not None:
+                    exact += (Fraction(float(ck)) - Fraction(float(qk))) * Fraction(float(Fk[i, j]))
+            assert abs(exact - Fraction(float(Fc[i, j]))) <= Fraction(float(eF[i, j]))
+        for j in range(0, loop.M0.shape[1], 3):
+            exact = Fraction(float(loop.M0[i, j]))
+            for ck, qk, Mk in zip(c, loop.q0, loop.Mk, strict=True):
+                if Mk is not None:
+                    exact += (Fraction(float(ck)) - Fraction(float(qk))) * Fraction(float(Mk[i, j]))
+            assert abs(exact - Fraction(float(Mc[i, j]))) <= Fraction(float(eM[i, j]))
+
+
+@pytest.mark.parametrize("kind", ["ideal", "realised"])
+def test_abe_eigenvalues_in_the_sets_one_per_isolated_disk(abe, kind):
+    p, d, unc = abe
+    loop = loops_for(p, d, unc, kind)[kind]
+    lo, hi = unc.box()
+    c, w = 0.5 * (lo + hi), 0.5 * (hi - lo)
+    blo, bhi = c - 0.2 * w, c + 0.2 * w
+    blo[-1], bhi[-1] = lo[-1], hi[-1]          # the whole damping range
+    b = taylor_bound(loop, blo, bhi)
+    assert b.ok and b.coupling is not None and np.all(b.coupling >= 0)
+    an = analyse_box(b, perron_scaling(b.off))
+    assert np.isfinite(an.iso).sum() > 0.5 * an.iso.size
+    rng = np.random.default_rng(2)
+    for q in rng.uniform(blo, bhi, size=(6, lo.size)):
+        dq = q - 0.5 * (blo + bhi)
+        centre = b.lam + b.phi @ dq + np.einsum("ikl,k,l->i", b.psi, dq, dq)
+        ev = np.linalg.eigvals(loop.matrix(q))
+        dist = np.abs(ev[:, None] - centre[None, :])
+        assert np.all(np.any(dist <= (an.plain + b.zdiag) * (1 + 1e-9), axis=1))
+        for i in np.flatnonzero(np.isfinite(an.iso)):
+            inside = dist[:, i] <= (an.iso[i] + b.zdiag[i]) * (1 + 1e-9)
+            assert inside.sum() == 1, (kind, i)   # exactly one (Gershgorin counting)
+
+
+def test_split_axis_prefers_the_coupling_parameter(abe):
+    p, d, unc = abe
+    loop = loops_for(p, d, unc, "ideal")["ideal"]
+    lo, hi = unc.box()
+    b = taylor_bound(loop, lo, hi)
+    fail = np.ones(b.lam.size, bool)
+    k = _split_axis(b, fail, lo, hi, np.pi / 4)
+    assert unc.names[k] != "damping_ratio"   # damping couples no modes: never split first
