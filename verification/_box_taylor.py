@@ -258,15 +258,21 @@ def _decoupled(lam, Phi, Psi, Z, w) -> BoxBound:
 
 def _third(Sbar, inv, Bs, Dbar, SC) -> np.ndarray:
     """Bound of ``|S^2 (I+S)^-1 X|``, ``X = [B_0, S] = -E_d + R + [E, S] + [Q+Z, S]``
-    (``|X| <= Bs``, ``|S X + ...|`` as in :func:`_decoupled`): the smaller of
-    ``Sbar^2 inv Bs`` and, from ``S^2 (I+S)^-1 = S^2 - S^3 (I+S)^-1``,
-    ``Sbar |S E_d| + Sbar (Sbar (R + [E,S] + [Q+Z,S])) + Sbar^3 inv Bs``, where
-    ``|S E_d| <= Dbar = sum_kl w_k w_l |S_k E_d,l|`` keeps the cancellation of one
-    product (both are entrywise bounds of the same matrix, so their minimum is one)."""
+    (``|X| <= Bs``; ``inv`` bounds ``|(I+S)^-1|``).  ``S`` commutes with ``(I+S)^-1``,
+    so ``S^2 (I+S)^-1 X = S (I+S)^-1 Y`` with ``Y = S X``, ``|Y| <= Ybar = Dbar + SC``
+    (``Dbar = sum_kl w_k w_l |S_k E_d,l|`` keeps the cancellation of that product; ``SC =
+    Sbar (R + [E,S] + [Q+Z,S])`` bounds), and ``S (I+S)^-1 = S - S^2 + S^3 (I+S)^-1``.
+    Three entrywise bounds of the same matrix, so their minimum is one:
+    ``Sbar^2 inv Bs``, ``Sbar Ybar + Sbar^3 inv Bs`` and ``Sbar Ybar + Sbar^2 Ybar +
+    Sbar^3 inv Ybar`` (the dense tail of ``inv`` only in the highest power)."""
     t = Sbar @ (inv @ Bs)
-    old = Sbar @ t
-    new = Sbar @ Dbar + Sbar @ SC + Sbar @ (Sbar @ t)
-    return np.minimum(old, new)
+    a = Sbar @ t
+    Y = Dbar + SC
+    SY = Sbar @ Y
+    b = SY + Sbar @ (Sbar @ t)
+    S2Y = Sbar @ SY
+    c = SY + S2Y + Sbar @ (Sbar @ (Sbar @ (inv @ Y)))
+    return np.minimum(np.minimum(a, b), c)
 
 
 def _coupling(lam, Phi, w, dec) -> np.ndarray:

@@ -28,8 +28,10 @@ sum_k w_k |Im(phi_ik e^{-i phi})| - rho``.
 Regions: ideal loop ``|arg lambda| > g pi/2`` (Matignon); a damping floor ``zeta`` of
 the physical poles ``s = lambda^n`` is ``|arg lambda| >= (pi/2 + asin zeta)/n``; realised
 loop ``|arg lambda| >= pi/2 + asin zeta``.  A box that fails is split in half along
-the parameter with the largest first-order effect on the failing eigenvalues, within a
-budget of boxes and CPU seconds.
+the parameter with the largest share in the radii of the failing disks and in the motion
+of their centres towards the boundary (:func:`_split_axis`; a uniform damping ratio
+couples no modes, so it is split last), within a budget of boxes and CPU seconds; the
+share of the box volume proved so far is reported when the budget runs out.
 """
 
 from __future__ import annotations
@@ -154,14 +156,16 @@ def analyse_box(bound: BoxBound, scaling: np.ndarray | None = None) -> BoxAnalys
     return BoxAnalysis(bound, labels, r, iso, iso_ok)
 
 
-def proved_angle(an: BoxAnalysis, lo: float = 0.0, hi: float = np.pi) -> float:
-    """The largest ``theta`` (bisection, 1e-9 rad) for which the box is proved; -inf if none."""
+def proved_angle(an: BoxAnalysis, lo: float = 0.0, hi: float = np.pi, tol: float = 1e-9
+                 ) -> float:
+    """A proved ``theta`` within ``tol`` of the largest one in ``[lo, hi]`` (bisection; the
+    value returned is always one for which the box passes); -inf if none."""
     if not an.passes(lo + 1e-15)[0]:
         return -np.inf
-    for _ in range(40):
+    for _ in range(60):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if an.passes(mid)[0] else (lo, mid)
-        if hi - lo < 1e-9:
+        if hi - lo < tol:
             break
     return lo
 
@@ -189,7 +193,9 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
 
     ``second_order`` (default) bounds each box by :func:`verification._box_taylor.
     taylor_bound` (second-order centres, decoupled radii) and falls back to the first-
-    order :func:`verification._box_bound.box_bound` when that one proves the box."""
+    order :func:`verification._box_bound.box_bound` when that one proves the box (tried
+    only when fewer than half of the second-order sets fail: the first-order radii are
+    larger).  The choice of split axis and of the fallback affect speed, not soundness."""
     t0 = time.process_time()
     queue = deque([(np.asarray(lo, float), np.asarray(hi, float))])
     done, min_angle, n_ok, frac = 0, np.inf, 0, 0.0
@@ -207,12 +213,13 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
         done += 1
         an, ok, fail = _try_box(taylor_bound(loop, blo, bhi) if second_order
                                 else box_bound(loop, blo, bhi), theta)
-        if not ok and second_order:
+        if not ok and second_order and (not an.bound.ok or fail.mean() < 0.5):
             an1, ok1, fail1 = _try_box(box_bound(loop, blo, bhi), theta)
             if ok1:
                 an, ok, fail = an1, ok1, fail1
-        if ok:
-            min_angle = min(min_angle, proved_angle(an, lo=theta))
+        if ok:   # the least proved angle, to 1e-6 rad (a lower bound: reported only)
+            min_angle = min(min_angle, proved_angle(an, lo=theta, hi=min(np.pi, theta + 0.1),
+                                                    tol=1e-6))
             n_ok += 1
             frac += float(np.prod(np.where(bhi > blo, (bhi - blo) / span, 1.0)))
             continue

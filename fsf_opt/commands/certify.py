@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from fsf_opt._io import check_output_dir
-from fsf_opt.commands._checks import MAX_SAMPLES, check_int, check_scheduler
+from fsf_opt.commands._checks import MAX_SAMPLES, check_float, check_int, check_scheduler
 from fsf_opt.fractional.design import Design, check_design_fits
 from fsf_opt.model.problem import load_problem
 from fsf_opt.realised.variants import compare_realisations, design_realisation
@@ -21,6 +21,7 @@ def check_certify_options(args: argparse.Namespace) -> None:
         check_percentage(args.robust)
     check_int(args.samples, "--samples", 1, MAX_SAMPLES)
     check_int(args.seed, "--seed", 0)
+    check_float(getattr(args, "robust_cpu", 60.0), "--robust-cpu", 1.0, 36000.0)
     check_scheduler(args.scheduler)
     if args.out:
         check_output_dir(args.out)
@@ -44,7 +45,8 @@ def run_certify(args: argparse.Namespace) -> int:
     cert = certify_design(problem, design, loop=args.loop, robust=args.robust,
                           samples=args.samples, seed=args.seed, scheduler=args.scheduler,
                           progress=progress, sampled=_sampled_options(args),
-                          min_damping=getattr(args, "min_damping", None))
+                          min_damping=getattr(args, "min_damping", None),
+                          robust_cpu=getattr(args, "robust_cpu", 60.0))
     if args.loop in ("realised", "both"):
         cert = _with_realisations(cert, shipped, problem, design)
     paths = write_report(cert, out, design_path=str(design_file))

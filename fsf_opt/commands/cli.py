@@ -168,6 +168,9 @@ def _add_certify(sub) -> None:
     sp.add_argument("--samples", type=int, default=200,
                     help="with --robust: Monte-Carlo samples, 1 to 100000 (default 200)")
     sp.add_argument("--seed", type=int, default=0, help="with --robust: sample seed (default 0)")
+    sp.add_argument("--robust-cpu", type=float, default=60.0, metavar="S",
+                    help="with --robust: CPU seconds of the box proof per loop, 1 to 36000 "
+                         "(default 60)")
     sp.add_argument("--scheduler", default=None,
                     help="Dask scheduler for the samples: threads (default), processes, serial, "
                          "or a scheduler address tcp://HOST:PORT")
