@@ -11,7 +11,8 @@ theorem (Horn & Johnson 1985, Thm 6.1.1 and its counting corollary 6.1.3, applie
 * radius: ``r_i = sum_{j != i} Obar_ij`` (plain), or, for an isolated eigenvalue,
   ``t r_i`` under the scaling ``D = diag(t, .., 1 (at i), .., t)``, which makes the
   radius second order in ``w`` whenever the disk stays disjoint from the others
-  (whose radii grow by ``Obar_ji (1/t - 1)``).
+  (whose radii grow by ``Obar_ji (1/t - 1)``); or, for a group of close (or equal)
+  eigenvalues isolated together, the group radii of :mod:`verification._box_groups`.
 
 Counting (for every ``q`` at once, since all bounds hold on the whole box): disks that
 may touch (lower bound of ``|c_i - c_j|`` not above ``r_i + r_j``) form components; a
@@ -46,9 +47,10 @@ from scipy.sparse.csgraph import connected_components
 
 from ._affine_loop import AffineLoop
 from ._box_bound import BoxBound, box_bound
+from ._box_groups import group_isolations
 from ._box_taylor import taylor_bound
 
-_T_GRID = np.array([1.0, 0.3, 0.1, 0.03, 0.01, 3e-3, 1e-3, 3e-4, 1e-4])
+_T_GRID = np.array([1.0, 0.3, 0.1, 0.03, 0.01, 3e-3, 1e-3, 3e-4, 1e-4, 1e-5, 1e-6])
 _N_PHI = 9
 
 
@@ -88,6 +90,7 @@ class BoxAnalysis:
     plain: np.ndarray
     iso: np.ndarray
     iso_ok: np.ndarray  # per component: every member isolated and pairwise disjoint
+    groups: list = field(default_factory=list)  # verification._box_groups.GroupIsolation
 
     def passes(self, theta: float) -> tuple[bool, np.ndarray]:
         """``(proved, failing sets)`` for the region ``|arg| >= theta``."""
@@ -102,6 +105,12 @@ class BoxAnalysis:
         np.logical_and.at(comp_plain, self.labels, p_ok)
         np.logical_and.at(comp_iso, self.labels, i_ok)
         comp = comp_plain | comp_iso
+        for gi in self.groups:
+            if (gi.comp_ok & ~comp).any():
+                g_ok = _sets_in_region(b, gi.rad + b.zdiag, theta)
+                comp_g = gi.comp_ok.copy()
+                np.logical_and.at(comp_g, self.labels, g_ok)
+                comp |= comp_g
         fail = ~comp[self.labels]
         return bool(comp.all()), fail
 
@@ -153,7 +162,7 @@ def analyse_box(bound: BoxBound, scaling: np.ndarray | None = None) -> BoxAnalys
     same = labels[:, None] == labels[None, :]
     clash = np.any(pair & same, axis=1)
     np.logical_and.at(iso_ok, labels, ~clash)
-    return BoxAnalysis(bound, labels, r, iso, iso_ok)
+    return BoxAnalysis(bound, labels, r, iso, iso_ok, group_isolations(O, r, d, labels))
 
 
 def proved_angle(an: BoxAnalysis, lo: float = 0.0, hi: float = np.pi, tol: float = 1e-9
@@ -236,12 +245,39 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
                      f"proved on {n_ok} sub-box(es) ({done} analysed)", n_ok, 1.0)
 
 
+def gap_scaling(b: BoxBound, theta: float) -> np.ndarray:
+    """Positive ``d`` making each radius of ``D^-1 B D`` about proportional to the room
+    of its disk: the Perron scaling of ``G^-1 Obar`` (``G = diag(g)``), so that
+    ``(Obar d)_i / d_i = rho(G^-1 Obar) g_i``, with ``g_i`` the smaller of half the
+    distance to the nearest centre set outside its cluster (eigenvalues within 2 % of each
+    other, left to :mod:`verification._box_groups`) and the distance of the centre set to
+    the boundary ``|arg| = theta`` (:func:`_set_min` at radius 0).  Any positive ``d``
+    is valid; this one only aims at small radii where there is little room."""
+    s = np.abs(b.phi) @ b.w + b.zdiag + b.quad_size()
+    d = np.abs(b.lam[:, None] - b.lam[None, :]) - s[:, None] - s[None, :]
+    mag = np.maximum(np.abs(b.lam)[:, None], np.abs(b.lam)[None, :])
+    d = np.where((d > 0) & (np.abs(b.lam[:, None] - b.lam[None, :]) > 0.02 * mag), d, np.inf)
+    np.fill_diagonal(d, np.inf)
+    half = 0.5 * d.min(axis=1)   # to the nearest eigenvalue outside its 2 % cluster
+    room = np.maximum(_set_min(b, 0.0, theta), _set_min(b, 0.0, np.pi - theta))
+    g = np.minimum(half, np.abs(room))
+    g = np.where(np.isfinite(g) & (g > 0), g, np.abs(b.lam) + 1.0)
+    g = np.maximum(g, 1e-12 * (np.abs(b.lam) + 1.0))
+    return perron_scaling(b.off / g[:, None])
+
+
 def _try_box(bound: BoxBound, theta: float) -> tuple[BoxAnalysis, bool, np.ndarray]:
-    """Analyse ``bound`` plainly and under the Perron scaling; the better outcome."""
+    """Analyse ``bound`` plainly, under the Perron scaling and under the gap scaling;
+    the first that proves the box, else the one with the fewest failing sets."""
     an = analyse_box(bound)
     ok, fail = an.passes(theta)
-    if not ok and bound.ok:
-        an2 = analyse_box(bound, perron_scaling(bound.off))
+    if not bound.ok:
+        return an, ok, fail
+    for scale in (perron_scaling, lambda b: gap_scaling(b, theta)):
+        if ok:
+            break
+        an2 = analyse_box(bound, scale(bound) if scale is not perron_scaling
+                          else perron_scaling(bound.off))
         ok2, fail2 = an2.passes(theta)
         if ok2 or fail2.sum() < fail.sum():
             an, ok, fail = an2, ok2, fail2

@@ -1,0 +1,89 @@
+r"""Gershgorin counting for groups of disks isolated by one scaling (issue 9).
+
+:mod:`verification._robust_box` isolates single disks: under ``D = diag(t, .., 1 (at
+i), .., t)`` disk ``i`` shrinks to ``t r_i``.  Coincident or very close eigenvalues
+(the identical Oustaloup filters of two sensors give *equal* filter poles in the
+realised loop) can never be isolated one by one.  Here a **group** ``C`` of disks is
+isolated together: with ``d_j = 1`` on ``C`` and ``t`` elsewhere (``0 < t <= 1``) the
+Gershgorin disks of ``D^-1 B D`` have radii
+
+.. math:: \rho_i = \sum_{j \in C, j \ne i} O_{ij} + t \sum_{j \notin C} O_{ij}
+          \quad (i \in C), \qquad
+          r_m + (1/t - 1) \sum_{j \in C} O_{mj} \quad (m \notin C),
+
+(``O`` bounds ``|B_ij|`` on the whole box).  If every disk of ``C`` is disjoint from
+every disk outside, the union of the ``C`` disks holds exactly ``|C|`` eigenvalues
+(Gershgorin's counting theorem, Horn & Johnson 1985, Thm 6.1.1, for every ``q`` of the
+box).  A plain component ``P`` (:func:`~verification._robust_box.analyse_box`) is
+accounted for when it is partitioned into groups that are all isolated and whose shrunk
+unions are pairwise disjoint: they then hold ``|P|`` distinct eigenvalues, and since
+``rho_i <= r_i`` they lie in ``P``'s union, which holds exactly ``|P|`` -- so every
+eigenvalue of ``P`` lies in a shrunk disk.  The groups for a given ``t`` are the
+connected components of the graph "disks ``i``, ``j`` still touch when both radii are
+scaled by ``t``" (any partition is valid; this one keeps close eigenvalues together).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import connected_components
+
+#: Scalings tried for the groups.
+T_GROUPS = (0.3, 0.1, 0.03, 0.01, 1e-3, 1e-4, 1e-5, 1e-6)
+
+
+@dataclass(frozen=True)
+class GroupIsolation:
+    """One partition (groups of the disks that touch at ``t`` times their radii): the
+    shrunk radii ``rad`` (each group under the smallest scaling of :data:`T_GROUPS` that
+    isolates it; ``inf`` if none) and, per plain component, whether its groups account
+    for all of its eigenvalues."""
+
+    t: float
+    rad: np.ndarray
+    comp_ok: np.ndarray
+
+
+def group_isolations(O: np.ndarray, r: np.ndarray, d: np.ndarray, labels: np.ndarray
+                     ) -> list[GroupIsolation]:
+    """The group isolations (module docstring) that account for at least one plain
+    component with more than one disk.
+
+    ``O`` bounds the off-diagonal entries, ``r`` its row sums, ``d[i, j]`` a lower bound
+    of the distance between the centre sets of ``i`` and ``j`` and ``labels`` the plain
+    components."""
+    n = r.size
+    ncomp = int(labels.max()) + 1 if n else 0
+    multi = np.bincount(labels, minlength=ncomp) > 1
+    if not multi.any():
+        return []
+    same_plain = labels[:, None] == labels[None, :]
+    out = []
+    for tp in T_GROUPS:                      # the partition: disks that touch at tp r
+        close = d <= tp * (r[:, None] + r[None, :])
+        np.fill_diagonal(close, False)
+        ng, g = connected_components(csr_matrix(close), directed=False)
+        member = np.zeros((n, ng))
+        member[np.arange(n), g] = 1.0
+        Og = O @ member                      # Og[m, C] = sum_{j in C} O_mj
+        inner = Og[np.arange(n), g]
+        into_T = Og[:, g].T                  # [i, m] = sum_{j in C(i)} O_mj
+        other = g[:, None] != g[None, :]     # [i, m]: m outside the group of i
+        rad = np.full(n, np.inf)
+        for t in T_GROUPS:                   # each group: the smallest t that isolates it
+            rad_t = inner + t * (r - inner)
+            sep = d > rad_t[:, None] + r[None, :] + (1.0 / t - 1.0) * into_T
+            iso = np.ones(ng, bool)
+            np.logical_and.at(iso, g, np.all(sep | ~other, axis=1))
+            rad = np.where(iso[g], rad_t, rad)
+        clash = other & same_plain & (d <= rad[:, None] + rad[None, :])
+        ok = np.isfinite(rad) & ~np.any(clash, axis=1)
+        comp_ok = np.ones(ncomp, bool)
+        np.logical_and.at(comp_ok, labels, ok)
+        comp_ok &= multi
+        if comp_ok.any():
+            out.append(GroupIsolation(t=float(tp), rad=rad, comp_ok=comp_ok))
+    return out
