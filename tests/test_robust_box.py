@@ -197,3 +197,15 @@ def test_marginal_below_the_floor(two_dof):
     assert marg and all(m["damping"] < 0.5 and m["frequency_rad_s"] > 0 for m in marg)
     with pytest.raises(InputError, match="--min-damping"):
         certify_design(two_dof, d, min_damping=1.5)
+
+
+@pytest.mark.parametrize("cpu", ["0", "-5", "nan", "40000"])
+def test_cli_bad_robust_cpu_exit_2(tmp_path, capsys, cpu):
+    from fsf_opt.model.problem import load_problem
+    from fsf_opt.thesis.baseline import transform_baseline
+
+    transform_baseline(load_problem("two_dof")).design.write(tmp_path)
+    capsys.readouterr()
+    assert main(["certify", str(tmp_path), "--robust", "10", "--robust-cpu", cpu]) == 2
+    err = capsys.readouterr().err
+    assert "--robust-cpu" in err and "Traceback" not in err
