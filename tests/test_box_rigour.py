@@ -105,3 +105,23 @@ def test_split_axis_prefers_the_coupling_parameter(abe):
     fail = np.ones(b.lam.size, bool)
     k = _split_axis(b, fail, lo, hi, np.pi / 4)
     assert unc.names[k] != "damping_ratio"   # damping couples no modes: never split first
+
+
+@pytest.mark.slow
+def test_abe_realistic_ideal_loop_proved_over_the_whole_box(tmp_path):
+    """The NLP design's ideal loop, the whole box (damping range included), the floor of
+    the problem file: proved (about 50 CPU s; 8784 sub-boxes were not enough before)."""
+    from fsf_opt.commands.cli import main
+    from fsf_opt.realised.variants import design_realisation
+    from verification._robust_box import prove_box, required_angle
+
+    assert main(["design", "abe_beam_realistic", "--method", "nlp", "--quiet",
+                 "--out", str(tmp_path)]) == 0
+    design = Design.read(tmp_path / "design.json")
+    p = design_realisation(load_problem("abe_beam_realistic"), design)
+    unc = p.uncertainty
+    loop = loops_for(p, design, unc, "ideal")["ideal"]
+    theta = required_angle("ideal", loop.order, unc.min_damping)
+    res = prove_box(loop, *unc.box(), theta, max_boxes=20000, max_cpu=600)
+    assert res.proved and res.proved_fraction == 1.0
+    assert res.min_angle >= theta
