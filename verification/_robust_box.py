@@ -11,7 +11,8 @@ theorem (Horn & Johnson 1985, Thm 6.1.1 and its counting corollary 6.1.3, applie
 * radius: ``r_i = sum_{j != i} Obar_ij`` (plain), or, for an isolated eigenvalue,
   ``t r_i`` under the scaling ``D = diag(t, .., 1 (at i), .., t)``, which makes the
   radius second order in ``w`` whenever the disk stays disjoint from the others
-  (whose radii grow by ``Obar_ji (1/t - 1)``).
+  (whose radii grow by ``Obar_ji (1/t - 1)``); or, for a group of close (or equal)
+  eigenvalues isolated together, the group radii of :mod:`verification._box_groups`.
 
 Counting (for every ``q`` at once, since all bounds hold on the whole box): disks that
 may touch (lower bound of ``|c_i - c_j|`` not above ``r_i + r_j``) form components; a
@@ -28,8 +29,10 @@ sum_k w_k |Im(phi_ik e^{-i phi})| - rho``.
 Regions: ideal loop ``|arg lambda| > g pi/2`` (Matignon); a damping floor ``zeta`` of
 the physical poles ``s = lambda^n`` is ``|arg lambda| >= (pi/2 + asin zeta)/n``; realised
 loop ``|arg lambda| >= pi/2 + asin zeta``.  A box that fails is split in half along
-the parameter with the largest first-order effect on the failing eigenvalues, within a
-budget of boxes and CPU seconds.
+the parameter with the largest share in the radii of the failing disks and in the motion
+of their centres towards the boundary (:func:`_split_axis`; a uniform damping ratio
+couples no modes, so it is split last), within a budget of boxes and CPU seconds; the
+share of the box volume proved so far is reported when the budget runs out.
 """
 
 from __future__ import annotations
@@ -44,9 +47,10 @@ from scipy.sparse.csgraph import connected_components
 
 from ._affine_loop import AffineLoop
 from ._box_bound import BoxBound, box_bound
+from ._box_groups import group_isolations
 from ._box_taylor import taylor_bound
 
-_T_GRID = np.array([1.0, 0.3, 0.1, 0.03, 0.01, 3e-3, 1e-3, 3e-4, 1e-4])
+_T_GRID = np.array([1.0, 0.3, 0.1, 0.03, 0.01, 3e-3, 1e-3, 3e-4, 1e-4, 1e-5, 1e-6])
 _N_PHI = 9
 
 
@@ -86,6 +90,7 @@ class BoxAnalysis:
     plain: np.ndarray
     iso: np.ndarray
     iso_ok: np.ndarray  # per component: every member isolated and pairwise disjoint
+    groups: list = field(default_factory=list)  # verification._box_groups.GroupIsolation
 
     def passes(self, theta: float) -> tuple[bool, np.ndarray]:
         """``(proved, failing sets)`` for the region ``|arg| >= theta``."""
@@ -100,6 +105,12 @@ class BoxAnalysis:
         np.logical_and.at(comp_plain, self.labels, p_ok)
         np.logical_and.at(comp_iso, self.labels, i_ok)
         comp = comp_plain | comp_iso
+        for gi in self.groups:
+            if (gi.comp_ok & ~comp).any():
+                g_ok = _sets_in_region(b, gi.rad + b.zdiag, theta)
+                comp_g = gi.comp_ok.copy()
+                np.logical_and.at(comp_g, self.labels, g_ok)
+                comp |= comp_g
         fail = ~comp[self.labels]
         return bool(comp.all()), fail
 
@@ -151,17 +162,19 @@ def analyse_box(bound: BoxBound, scaling: np.ndarray | None = None) -> BoxAnalys
     same = labels[:, None] == labels[None, :]
     clash = np.any(pair & same, axis=1)
     np.logical_and.at(iso_ok, labels, ~clash)
-    return BoxAnalysis(bound, labels, r, iso, iso_ok)
+    return BoxAnalysis(bound, labels, r, iso, iso_ok, group_isolations(O, r, d, labels))
 
 
-def proved_angle(an: BoxAnalysis, lo: float = 0.0, hi: float = np.pi) -> float:
-    """The largest ``theta`` (bisection, 1e-9 rad) for which the box is proved; -inf if none."""
+def proved_angle(an: BoxAnalysis, lo: float = 0.0, hi: float = np.pi, tol: float = 1e-9
+                 ) -> float:
+    """A proved ``theta`` within ``tol`` of the largest one in ``[lo, hi]`` (bisection; the
+    value returned is always one for which the box passes); -inf if none."""
     if not an.passes(lo + 1e-15)[0]:
         return -np.inf
-    for _ in range(40):
+    for _ in range(60):
         mid = 0.5 * (lo + hi)
         lo, hi = (mid, hi) if an.passes(mid)[0] else (lo, mid)
-        if hi - lo < 1e-9:
+        if hi - lo < tol:
             break
     return lo
 
@@ -178,6 +191,7 @@ class BoxResult:
     cpu_s: float = 0.0
     reason: str = ""
     proved_boxes: int = 0   # sub-boxes proved (the others were split or are left)
+    proved_fraction: float = 0.0  # share of the box volume covered by proved sub-boxes
 
 
 def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
@@ -188,61 +202,101 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
 
     ``second_order`` (default) bounds each box by :func:`verification._box_taylor.
     taylor_bound` (second-order centres, decoupled radii) and falls back to the first-
-    order :func:`verification._box_bound.box_bound` when that one proves the box."""
+    order :func:`verification._box_bound.box_bound` when that one proves the box (tried
+    only when fewer than half of the second-order sets fail: the first-order radii are
+    larger).  The choice of split axis and of the fallback affect speed, not soundness."""
     t0 = time.process_time()
     queue = deque([(np.asarray(lo, float), np.asarray(hi, float))])
-    done, min_angle, n_ok = 0, np.inf, 0
+    done, min_angle, n_ok, frac = 0, np.inf, 0, 0.0
+    span = np.asarray(hi, float) - np.asarray(lo, float)
+    span = np.where(span > 0, span, 1.0)
     while queue:
         if done >= max_boxes or time.process_time() - t0 > max_cpu:
             why = (f"budget of {max_boxes} boxes" if done >= max_boxes
                    else f"budget of {max_cpu:g} CPU s")
             return BoxResult(False, theta, done, list(queue), min_angle,
                              time.process_time() - t0, f"{why} used up; {len(queue)} "
-                             "sub-box(es) remain unproved", n_ok)
+                             f"sub-box(es) remain unproved ({100 * frac:.3g} % of the box "
+                             "volume proved)", n_ok, frac)
         blo, bhi = queue.popleft()
         done += 1
         an, ok, fail = _try_box(taylor_bound(loop, blo, bhi) if second_order
                                 else box_bound(loop, blo, bhi), theta)
-        if not ok and second_order:
+        if not ok and second_order and (not an.bound.ok or fail.mean() < 0.5):
             an1, ok1, fail1 = _try_box(box_bound(loop, blo, bhi), theta)
             if ok1:
                 an, ok, fail = an1, ok1, fail1
-        if ok:
-            min_angle = min(min_angle, proved_angle(an, lo=theta))
+        if ok:   # the least proved angle, to 1e-6 rad (a lower bound: reported only)
+            min_angle = min(min_angle, proved_angle(an, lo=theta, hi=min(np.pi, theta + 0.1),
+                                                    tol=1e-6))
             n_ok += 1
+            frac += float(np.prod(np.where(bhi > blo, (bhi - blo) / span, 1.0)))
             continue
-        k = _split_axis(an.bound, fail, blo, bhi)
+        k = _split_axis(an.bound, fail, blo, bhi, theta)
         if k < 0:
             return BoxResult(False, theta, done, [(blo, bhi), *queue], min_angle,
                              time.process_time() - t0, "a sub-box cannot be split further",
-                             n_ok)
+                             n_ok, frac)
         mid = 0.5 * (blo[k] + bhi[k])
         a_hi, b_lo = bhi.copy(), blo.copy()
         a_hi[k], b_lo[k] = mid, mid
         queue.extend([(blo, a_hi), (b_lo, bhi)])
     return BoxResult(True, theta, done, [], min_angle, time.process_time() - t0,
-                     f"proved on {n_ok} sub-box(es) ({done} analysed)", n_ok)
+                     f"proved on {n_ok} sub-box(es) ({done} analysed)", n_ok, 1.0)
+
+
+def gap_scaling(b: BoxBound, theta: float) -> np.ndarray:
+    """Positive ``d`` making each radius of ``D^-1 B D`` about proportional to the room
+    of its disk: the Perron scaling of ``G^-1 Obar`` (``G = diag(g)``), so that
+    ``(Obar d)_i / d_i = rho(G^-1 Obar) g_i``, with ``g_i`` the smaller of half the
+    distance to the nearest centre set outside its cluster (eigenvalues within 2 % of each
+    other, left to :mod:`verification._box_groups`) and the distance of the centre set to
+    the boundary ``|arg| = theta`` (:func:`_set_min` at radius 0).  Any positive ``d``
+    is valid; this one only aims at small radii where there is little room."""
+    s = np.abs(b.phi) @ b.w + b.zdiag + b.quad_size()
+    d = np.abs(b.lam[:, None] - b.lam[None, :]) - s[:, None] - s[None, :]
+    mag = np.maximum(np.abs(b.lam)[:, None], np.abs(b.lam)[None, :])
+    d = np.where((d > 0) & (np.abs(b.lam[:, None] - b.lam[None, :]) > 0.02 * mag), d, np.inf)
+    np.fill_diagonal(d, np.inf)
+    half = 0.5 * d.min(axis=1)   # to the nearest eigenvalue outside its 2 % cluster
+    room = np.maximum(_set_min(b, 0.0, theta), _set_min(b, 0.0, np.pi - theta))
+    g = np.minimum(half, np.abs(room))
+    g = np.where(np.isfinite(g) & (g > 0), g, np.abs(b.lam) + 1.0)
+    g = np.maximum(g, 1e-12 * (np.abs(b.lam) + 1.0))
+    return perron_scaling(b.off / g[:, None])
 
 
 def _try_box(bound: BoxBound, theta: float) -> tuple[BoxAnalysis, bool, np.ndarray]:
-    """Analyse ``bound`` plainly and under the Perron scaling; the better outcome."""
+    """Analyse ``bound`` plainly, under the Perron scaling and under the gap scaling;
+    the first that proves the box, else the one with the fewest failing sets."""
     an = analyse_box(bound)
     ok, fail = an.passes(theta)
-    if not ok and bound.ok:
-        an2 = analyse_box(bound, perron_scaling(bound.off))
+    if not bound.ok:
+        return an, ok, fail
+    for scale in (perron_scaling, lambda b: gap_scaling(b, theta)):
+        if ok:
+            break
+        an2 = analyse_box(bound, scale(bound) if scale is not perron_scaling
+                          else perron_scaling(bound.off))
         ok2, fail2 = an2.passes(theta)
         if ok2 or fail2.sum() < fail.sum():
             an, ok, fail = an2, ok2, fail2
     return an, ok, fail
 
 
-def _split_axis(b: BoxBound, fail: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> int:
-    """The parameter with the largest first-order effect on the failing eigenvalues."""
+def _split_axis(b: BoxBound, fail: np.ndarray, lo: np.ndarray, hi: np.ndarray,
+                theta: float = np.pi / 2) -> int:
+    """The parameter with the largest share in what the failing disks lose: their radii
+    (:attr:`BoxBound.coupling`, when known) and the first-order motion of their centres
+    towards the boundary ``|arg| = theta``; else the largest first-order motion."""
     width = hi - lo
     if not np.any(width > 1e-12 * np.maximum(1.0, np.abs(hi))):
         return -1
     if not b.ok or not np.isfinite(b.phi).all():
         score = width / np.maximum(np.abs(hi), 1e-300)
+    elif b.coupling is not None and np.isfinite(b.coupling).all():
+        toward = np.abs((b.phi[fail] * np.exp(-1j * theta)).imag) * b.w
+        score = np.sum(b.coupling[fail] + toward, axis=0)
     else:
         score = np.sum(np.abs(b.phi[fail]), axis=0) * b.w
         score = score + 1e-3 * width / np.maximum(np.abs(hi), 1e-300) * score.max(initial=0)
