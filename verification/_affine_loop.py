@@ -116,21 +116,26 @@ def _feedback(problem: Problem, design: Design) -> np.ndarray:
 
 
 def realised_affine_loop(problem: Problem, design: Design, unc: Uncertainty) -> AffineLoop:
-    """The realised loop of ``design`` in the nominal modal coordinates over ``unc``."""
-    from fsf_opt.realised.evaluate import realised_loop
+    """The realised loop of ``design`` in the nominal modal coordinates over ``unc``, with
+    identical channel filters merged (:func:`fsf_opt.realised.merged.merged_loop`: the
+    eigenvalues it drops are the filters' own poles, real and negative for every ``q``,
+    since no parameter enters a filter)."""
+    from fsf_opt.realised.merged import merged_loop
+    from fsf_opt.realised.plant import realised_plant
 
     s = problem.structure
     N = s.n_dof
-    rl = realised_loop(problem, design.channels)
-    A = rl.closed(design.gain)
+    ml = merged_loop(problem, design.channels, design.gain)
+    A = ml.A
     n = A.shape[0]
-    T = rl.plant.T
+    plant = realised_plant(problem)
+    T = plant.T
     W = np.zeros((N, n))
     W[:, :2 * N] = T[:N]
     V = np.zeros((N, n))
     V[:, :2 * N] = T[N:]
-    U = -np.asarray(design.gain, float) @ rl.C
-    Z = _visco_map(problem, rl.plant, n)
+    U = ml.U
+    Z = _visco_map(problem, plant, n)
     KV = s.K_V if s.is_viscoelastic else None
 
     def force(K, C, KVm) -> np.ndarray:
@@ -150,7 +155,7 @@ def realised_affine_loop(problem: Problem, design: Design, unc: Uncertainty) -> 
         has = any(x is not None for x in (p.dK, p.dC, p.dKV))
         Fk.append(force(zero if p.dK is None else p.dK, zero if p.dC is None else p.dC,
                         p.dKV) if has else None)
-    L = np.array(rl.plant.T_inv[N:, N:])
+    L = np.array(plant.T_inv[N:, N:])
     return AffineLoop(A_fix=A_fix, rows=rows, L=L, M0=np.array(s.M), F0=F0, Mk=tuple(Mk),
                       Fk=tuple(Fk), q0=unc.nominal(), order=1.0, kind="realised")
 
