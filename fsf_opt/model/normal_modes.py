@@ -14,13 +14,61 @@ from fsf_opt.model.problem import Problem
 RIGID_BODY_RTOL = 1e-8
 
 
+_BASIS_CACHE: dict[int, tuple[object, np.ndarray, np.ndarray]] = {}
+#: Structures whose modal basis is kept (a 2040-DOF ``eigh`` takes seconds).
+_BASIS_CACHE_SIZE = 4
+
+
 def modal_basis(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     """Mass-normalised modes ``Phi`` and the velocity scales ``sigma`` (``omega``,
-    or 1 for rigid-body modes)."""
+    or 1 for rigid-body modes); cached per structure object (copies are returned)."""
     from scipy.linalg import eigh
 
     s = problem.structure
+    hit = _BASIS_CACHE.get(id(s))
+    if hit is not None and hit[0] is s:
+        return hit[1].copy(), hit[2].copy()
     lam, phi = eigh(s.K, s.M)
     om = np.sqrt(np.clip(lam, 0.0, None))
     sigma = np.where(om > RIGID_BODY_RTOL * max(float(om.max()), 1e-300), om, 1.0)
-    return phi, sigma
+    if len(_BASIS_CACHE) >= _BASIS_CACHE_SIZE:
+        _BASIS_CACHE.clear()
+    _BASIS_CACHE[id(s)] = (s, phi, sigma)
+    return phi.copy(), sigma.copy()
+
+
+def modal_state_space(problem: Problem, *, C: np.ndarray | None = None,
+                      K: np.ndarray | None = None
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(A, B, T, T_inv)`` of ``M w'' + C w' + K w = D u`` in energy-normalised modal
+    coordinates ``[w; w'] = T xi``, ``T = blkdiag(Phi Omega^-1, Phi)``.
+
+    ``xi = [a; b]`` with ``a = sigma q`` and ``b = q'`` (mode ``j`` at ``j`` and
+    ``N + j``), so ``a' = sigma b`` and ``b' = -Phi'K Phi sigma^-1 a - Phi'C Phi b +
+    Phi'D u``.  For the structure's own ``K`` (the default) ``Phi'K Phi`` is taken as
+    its exact diagonal ``Omega^2``, so the modal plant is block-diagonal (2x2 per mode)
+    whenever ``Phi'C Phi`` is diagonal; ``C`` defaults to the structure's, and a given
+    ``K`` (the thesis's equivalent ``K*``) is projected in full.  The realised plant
+    (:mod:`fsf_opt.realised.plant`) and the thesis LQR (:mod:`fsf_opt.thesis.baseline`)
+    both use it, so that the two pose bitwise the same CARE for an elastic structure
+    (solved once, :func:`fsf_opt.thesis.lqr.solve_care`).
+    """
+    s = problem.structure
+    N = s.n_dof
+    phi, sigma = modal_basis(problem)
+    PhiT_M = phi.T @ s.M                     # = Phi^-1
+    T = np.zeros((2 * N, 2 * N))
+    T[:N, :N] = phi / sigma
+    T[N:, N:] = phi
+    T_inv = np.zeros((2 * N, 2 * N))
+    T_inv[:N, :N] = sigma[:, None] * PhiT_M
+    T_inv[N:, N:] = PhiT_M
+    A = np.zeros((2 * N, 2 * N))
+    A[:N, N:] = np.diag(sigma)
+    if K is None:
+        A[N:, :N] = -np.diag(np.diag(phi.T @ s.K @ phi) / sigma)
+    else:
+        A[N:, :N] = -(phi.T @ K @ phi) / sigma[None, :]
+    A[N:, N:] = -(phi.T @ (s.C if C is None else C) @ phi)
+    B = np.vstack([np.zeros((N, s.n_inputs)), phi.T @ s.D])
+    return A, B, T, T_inv

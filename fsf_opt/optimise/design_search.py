@@ -9,7 +9,9 @@ Stages
 ------
 1. **Selection** (when the budget is smaller than the number of candidates):
    group-sparsity continuation on the realised loop of all candidates
-   (:mod:`fsf_opt.optimise.selection`): a smoothed group lasso on the scaled gain whose
+   (:mod:`fsf_opt.optimise.selection`; above ``PRESCREEN_ABOVE`` candidates, of the
+   ``PRESCREEN_KEEP`` kept by a greedy LQR-gain projection,
+   :mod:`fsf_opt.optimise._prescreen`): a smoothed group lasso on the scaled gain whose
    weight grows, pruning groups as they vanish, until a short list of
    ``budget + SHORTLIST_EXTRA`` DOFs remains; then stages 2-3 run on every
    ``budget``-subset of the short list (through ``run_sweep``; a first pass with
@@ -59,9 +61,10 @@ from fsf_opt._errors import FsfError, InputError, SolverError
 from fsf_opt._validate import check_interval
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.orders import base_denominator, format_order, parse_order
+from fsf_opt.optimise._prescreen import PRESCREEN_ABOVE, PRESCREEN_KEEP, prescreen
 from fsf_opt.optimise._shortlist import polish_shortlist
 from fsf_opt.optimise.ideal_margin import STABILITY_FLOOR, IdealLoop
-from fsf_opt.optimise.selection import blas_threads, select_dofs
+from fsf_opt.optimise.selection import SCREEN_MODE_CUTOFF, blas_threads, select_dofs
 from fsf_opt.optimise.support import (
     AUTO_IDEAL_MARGIN,
     SupportDesign,
@@ -187,8 +190,10 @@ def optimise_design(problem, *, budget: int | None = None, min_decay: float = 0.
         problem, budget, min_decay, min_ideal_margin, candidates, orders, progress)
     say = progress
     with blas_threads(1):
-        J_lqr = lqr_bound(problem)
-        baseline, base_info = _baseline(problem)
+        J_lqr = _timed(say, "J_lqr (full-state LQR of the realised plant)",
+                       lambda: lqr_bound(problem))
+        baseline, base_info = _timed(say, "thesis transform baseline",
+                                     lambda: _baseline(problem))
         stages: list = []
         shortlist, sel_info = _shortlist(problem, cands, ords, budget, decay, stages, say)
         main = _polish_shortlist(problem, shortlist, ords, budget, decay, margin, J_lqr,
@@ -215,6 +220,18 @@ def optimise_design(problem, *, budget: int | None = None, min_decay: float = 0.
     m = IdealLoop(problem, main.channels).m
     return Design(problem=problem.name, method="nlp", channels=main.channels, gain=main.gain,
                   base_order=Fraction(1, m), solver=solver, info=info)
+
+
+def _timed(say, what: str, run: Callable[[], object]):
+    """``run()``, with a progress line before and after (CPU and wall seconds)."""
+    if say is None:
+        return run()
+    say(f"nlp: {what} ...")
+    t0, c0 = time.perf_counter(), time.process_time()
+    out = run()
+    say(f"nlp: {what} done ({time.perf_counter() - t0:.1f} s wall, "
+        f"{time.process_time() - c0:.1f} s CPU)")
+    return out
 
 
 def _baseline(problem):
@@ -274,6 +291,15 @@ def _shortlist(problem, cands, ords, budget, decay, stages, say) -> tuple[tuple,
         return cands, {"method": f"polish of every {budget}-subset (the {len(cands)} "
                                  "candidates already fit the short list)",
                        "shortlist": list(cands)}
+    pre: dict = {"applied": False}
+    if len(cands) > PRESCREEN_ABOVE:
+        t0 = time.perf_counter()
+        cands, pre = prescreen(problem, cands, keep=max(PRESCREEN_KEEP, 4 * budget),
+                               max_frequency=SCREEN_MODE_CUTOFF * float(problem.band[1]))
+        pre["wall_s"] = time.perf_counter() - t0
+        if say:
+            say(f"nlp selection: pre-screen kept {len(cands)} of {pre['candidates']} "
+                f"candidate DOFs (greedy LQR-gain projection, {pre['wall_s']:.1f} s)")
     sel = select_dofs(problem, cands, ords, budget, min_decay=decay, stages=stages,
                       say=say or (lambda _msg: None), shortlist_extra=SHORTLIST_EXTRA)
     shortlist = tuple(d for d in cands if d in sel.dofs)
@@ -281,7 +307,7 @@ def _shortlist(problem, cands, ords, budget, decay, stages, say) -> tuple[tuple,
                                  "scaled gain of all candidates, screening realisation, "
                                  "pruning) to a short list, then the polish of every "
                                  f"{budget}-subset of the short list",
-                       "levels": sel.levels, "iterations": sel.iterations,
+                       "prescreen": pre, "levels": sel.levels, "iterations": sel.iterations,
                        "wall_s": sel.wall_s, "shortlist": list(shortlist)}
 
 

@@ -174,7 +174,9 @@ def _truncated_lqr(problem, loop, keep: np.ndarray):
     ix = np.ix_(kp, kp)
     A, B = loop.A[ix], loop.B[kp]
     n_modes = int(np.sum(kp < loop.plant.N))
-    cost = lqr_cost(A, B, loop.Q[ix], loop.R, loop.X0[ix], G0=newton_start(A, B, n_modes))
+    Q = loop.Q[ix]
+    cost = lqr_cost(A, B, Q, loop.R, loop.X0[ix],
+                    G0=newton_start(A, B, n_modes, Q=Q, R=loop.R))
     if len(_TRUNCATED_LQR) >= 8:
         _TRUNCATED_LQR.clear()
     _TRUNCATED_LQR[key] = (problem, cost)

@@ -72,7 +72,7 @@ def lqr_plant(problem: Problem):
     cost = _modal_lqr(plant, Q, problem.R, X0)
     if cost is None:
         cost = lqr_cost(plant.A, plant.B, Q, problem.R, X0,
-                        G0=newton_start(plant.A, plant.B, plant.N))
+                        G0=newton_start(plant.A, plant.B, plant.N, Q=Q, R=problem.R))
     if len(_LQR_CACHE) >= _LQR_CACHE_SIZE:
         _LQR_CACHE.clear()
     _LQR_CACHE[id(problem)] = (problem, cost)

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fsf_opt.fractional.expanded import Channel
-from fsf_opt.model.normal_modes import modal_basis
+from fsf_opt.model.normal_modes import modal_basis, modal_state_space
 from fsf_opt.model.problem import Problem
 
 
@@ -91,21 +91,8 @@ def realised_plant(problem: Problem) -> Plant:
     s = problem.structure
     N = s.n_dof
     phi, sigma = modal_basis(problem)
-    PhiT_M = phi.T @ s.M                     # = Phi^-1
     disp = phi / sigma                        # w = disp @ a
-    T = np.zeros((2 * N, 2 * N))
-    T[:N, :N] = disp
-    T[N:, N:] = phi
-    T_inv = np.zeros((2 * N, 2 * N))
-    T_inv[:N, :N] = sigma[:, None] * PhiT_M
-    T_inv[N:, N:] = PhiT_M
-    # a' = sigma q' = sigma b ; b' = q'' = -Omega^2 q - Phi'C Phi b + Phi' D u
-    lam = np.diag(phi.T @ s.K @ phi)
-    A = np.zeros((2 * N, 2 * N))
-    A[:N, N:] = np.diag(sigma)
-    A[N:, :N] = -np.diag(lam / sigma)
-    A[N:, N:] = -(phi.T @ s.C @ phi)
-    B = np.vstack([np.zeros((N, s.n_inputs)), phi.T @ s.D])
+    A, B, T, T_inv = modal_state_space(problem)
     if not s.is_viscoelastic:
         return Plant(A=A, B=B, N=N, T=T, T_inv=T_inv)
     from fsf_opt.realised.realisation import DISPLACEMENT, channel_filter

@@ -25,7 +25,7 @@ from fsf_opt.fractional.design import Design
 from fsf_opt.fractional.expanded import Channel, FractionalSystem, expand, expand_matrices
 from fsf_opt.fractional.modal import Modes, principal_modes
 from fsf_opt.model.problem import Problem
-from fsf_opt.thesis.lqr import LqrResult, lqr, newton_start, state_space
+from fsf_opt.thesis.lqr import LqrResult, lqr, newton_start
 from fsf_opt.thesis.transforms import Transformation, equivalent_damping, transformation
 
 
@@ -71,25 +71,24 @@ def _lqr(problem: Problem, model: EquivalentModel) -> LqrResult:
     """LQR of the (equivalent) model, solved in energy-normalised modal coordinates.
 
     The CARE is posed for ``xi = T^-1 x`` with ``T = blkdiag(Phi Omega^-1, Phi)`` of the
-    elastic modes (:mod:`fsf_opt.realised.plant`), where ``x' Q x`` is ``|xi|^2``; the physical-
-    coordinate CARE of a 50-element beam fails to reorder its Hamiltonian pencil.  The
+    elastic modes (:func:`fsf_opt.model.normal_modes.modal_state_space`, the realised
+    plant's coordinates, so an elastic structure's CARE is the realised plant's and is
+    solved once), where ``x' Q x`` is ``|xi|^2``; the physical-coordinate CARE of a
+    50-element beam fails to reorder its Hamiltonian pencil.  The
     result is mapped back exactly: ``G = G_xi T^-1``, ``S = T^-T S_xi T^-1``.
     """
-    from fsf_opt.model.normal_modes import modal_basis
+    from fsf_opt.model.normal_modes import modal_state_space
 
     s = problem.structure
     N = s.n_dof
-    A, B = state_space(s.M, model.K, s.D, model.C)
-    phi, sigma = modal_basis(problem)
-    T = np.zeros((2 * N, 2 * N))
-    T[:N, :N] = phi / sigma
-    T[N:, N:] = phi
-    T_inv = np.zeros((2 * N, 2 * N))
-    T_inv[:N, :N] = sigma[:, None] * (phi.T @ s.M)
-    T_inv[N:, N:] = phi.T @ s.M
-    B_xi = T_inv @ B
-    A_xi = T_inv @ A @ T
-    res = lqr(A_xi, B_xi, T.T @ problem.Q @ T, problem.R, G0=newton_start(A_xi, B_xi, N))
+    if s.is_viscoelastic:
+        A_xi, B_xi, T, T_inv = modal_state_space(problem, C=model.C, K=model.K)
+    else:
+        A_xi, B_xi, T, T_inv = modal_state_space(problem)
+    Q_xi = T.T @ problem.Q @ T
+    Q_xi = 0.5 * (Q_xi + Q_xi.T)
+    R = np.atleast_2d(np.asarray(problem.R, dtype=float))
+    res = lqr(A_xi, B_xi, Q_xi, R, G0=newton_start(A_xi, B_xi, N, Q=Q_xi, R=R))
     S = T_inv.T @ res.S @ T_inv
     return LqrResult(G=res.G @ T_inv, S=0.5 * (S + S.T), poles=res.poles)
 

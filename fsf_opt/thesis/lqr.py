@@ -46,6 +46,10 @@ class LqrResult:
     poles: np.ndarray
 
 
+#: Relative CARE residual at which :func:`care_newton` stops (converged to rounding).
+RESIDUAL_TOL = 1e-14
+
+
 def care_newton(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, G0: np.ndarray,
                 *, tol: float = 1e-12, max_iter: int = 60) -> np.ndarray:
     """Stabilising CARE solution by Newton-Kleinman iteration from a stabilising ``G0``.
@@ -58,6 +62,12 @@ def care_newton(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, G0: 
     for FE models whose frequencies span five decades (a 50-element beam: 12 to 1.8e6
     rad/s), and first for large plants (:data:`LARGE_CARE`), where the ``2n x 2n``
     QZ of the Schur method costs some 30 Lyapunov solves (700 states: 22 s).
+
+    The iteration stops when the step ``||S_k - S_k-1||`` is below ``tol`` relative, or
+    when the relative CARE residual (:func:`care_residual`) is below
+    :data:`RESIDUAL_TOL`: on FE models with modes to 1e7 rad/s the step stagnates at
+    rounding noise (1e-10 relative) after two steps from the modal start
+    (:func:`modal_start`) while the residual is already 1e-16.
 
     Raises
     ------
@@ -77,6 +87,8 @@ def care_newton(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray, G0: 
         G = np.linalg.solve(R, B.T @ S)
         if S_old is not None and np.linalg.norm(S - S_old) <= tol * np.linalg.norm(S):
             return S
+        if k >= 1 and care_residual(A, B, Q, R, 0.5 * (S + S.T)) <= RESIDUAL_TOL:
+            return S  # converged to rounding: the step size is noise from here on
         S_old = S
     raise NotStabilisableError("Newton-Kleinman CARE iteration did not converge in "
                                f"{max_iter} steps")
@@ -97,6 +109,24 @@ def care_residual(A, B, Q, R, S) -> float:
     return float(np.linalg.norm(res) / den) if den > 0 else 0.0
 
 
+_CARE_CACHE: dict[bytes, np.ndarray] = {}
+#: CARE solutions kept (:func:`solve_care`); only up to :data:`CARE_CACHE_STATES` states.
+_CARE_CACHE_SIZE = 4
+CARE_CACHE_STATES = 3000
+
+
+def _care_key(A, B, Q, R) -> bytes:
+    """A digest of the CARE's data (shapes and bytes): equal inputs, equal solution."""
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=20)
+    for X in (A, B, Q, R):
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        h.update(repr(X.shape).encode())
+        h.update(X.tobytes())
+    return h.digest()
+
+
 def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
                G0: np.ndarray | None = None) -> np.ndarray:
     """Stabilising CARE solution (symmetrised): Schur method, then Newton-Kleinman from
@@ -104,11 +134,28 @@ def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     :data:`LARGE_CARE` states on, with ``G0``, Newton-Kleinman is tried first and kept
     if its relative residual (:func:`care_residual`) is at most ``1e-12``.
 
+    A solution is remembered by a digest of ``(A, B, Q, R)`` (:func:`_care_key`; up to
+    :data:`CARE_CACHE_STATES` states), so that the same CARE posed twice (the thesis
+    LQR and the realised plant's ``J_lqr`` of an elastic structure) is solved once.
+
     Raises
     ------
     NotStabilisableError
         When neither succeeds.
     """
+    key = _care_key(A, B, Q, R) if A.shape[0] <= CARE_CACHE_STATES else None
+    if key is not None and key in _CARE_CACHE:
+        return _CARE_CACHE[key].copy()
+    S = _solve_care(A, B, Q, R, G0)
+    if key is not None:
+        if len(_CARE_CACHE) >= _CARE_CACHE_SIZE:
+            _CARE_CACHE.clear()
+        _CARE_CACHE[key] = S.copy()
+    return S
+
+
+def _solve_care(A, B, Q, R, G0) -> np.ndarray:
+    """:func:`solve_care` without the cache."""
     from scipy.linalg import solve_continuous_are
 
     S_nk = None
@@ -181,10 +228,48 @@ def collocated_rate_gain(B_xi: np.ndarray, N: int) -> np.ndarray:
     return G0
 
 
-def newton_start(A_xi: np.ndarray, B_xi: np.ndarray, N: int) -> np.ndarray | None:
-    """A stabilising start for Newton-Kleinman: zero if the plant is already stable
-    (inherent damping), else collocated rate feedback; ``None`` if neither is."""
-    for G0 in (np.zeros((B_xi.shape[1], A_xi.shape[0])), collocated_rate_gain(B_xi, N)):
+#: Modes of the modal warm start of Newton-Kleinman (:func:`modal_start`).
+START_MODES = 64
+
+
+def modal_start(A_xi: np.ndarray, B_xi: np.ndarray, Q: np.ndarray, R: np.ndarray, N: int,
+                modes: int = START_MODES) -> np.ndarray | None:
+    """A near-optimal Newton-Kleinman start for a large modal plant: the LQR gain of the
+    ``modes`` lowest-frequency modes alone (Schur-method CARE on ``2 modes`` states) and
+    zero on every other state, or ``None`` when the plant is too small for it or that
+    CARE fails.  For a block-diagonal damped modal plant ``A - B G0`` is block
+    triangular with the retained LQR loop and the open-loop remaining modes on its
+    diagonal, hence stabilising; :func:`care_newton` checks that in any case.  Started
+    there, Newton-Kleinman needs a few steps instead of dozens from ``G0 = 0`` (a
+    200-element beam: ordqz 90 s)."""
+    from scipy.linalg import solve_continuous_are
+
+    if N <= modes or A_xi.shape[0] < LARGE_CARE:
+        return None
+    freqs = np.abs(np.diag(A_xi[:N, N:2 * N]))
+    keep = np.sort(np.argsort(freqs, kind="stable")[:modes])
+    keep = np.concatenate([keep, N + keep])
+    ix = np.ix_(keep, keep)
+    try:
+        S_r = solve_continuous_are(A_xi[ix], B_xi[keep], Q[ix], R)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    G0 = np.zeros((B_xi.shape[1], A_xi.shape[0]))
+    G0[:, keep] = np.linalg.solve(R, B_xi[keep].T @ S_r)
+    return G0 if np.all(np.isfinite(G0)) else None
+
+
+def newton_start(A_xi: np.ndarray, B_xi: np.ndarray, N: int, *, Q: np.ndarray | None = None,
+                 R: np.ndarray | None = None) -> np.ndarray | None:
+    """A stabilising start for Newton-Kleinman: with ``Q``, ``R`` the modal warm start
+    (:func:`modal_start`) when it stabilises, else zero if the plant is already stable
+    (inherent damping), else collocated rate feedback; ``None`` if none is."""
+    starts = [np.zeros((B_xi.shape[1], A_xi.shape[0])), collocated_rate_gain(B_xi, N)]
+    if Q is not None and R is not None:
+        G_m = modal_start(A_xi, B_xi, Q, np.atleast_2d(R), N)
+        if G_m is not None:
+            starts.insert(0, G_m)
+    for G0 in starts:
         if np.max(np.linalg.eigvals(A_xi - B_xi @ G0).real) < 0:
             return G0
     return None
