@@ -1,6 +1,7 @@
 """Dense linear-algebra kernels shared by every layer: the real Schur form, the
-Lyapunov solve from it, and a recursive blocked solver of the quasi-triangular
-Sylvester equation (private).
+Lyapunov solve from it, a recursive blocked solver of the quasi-triangular
+Sylvester equation, and the remembered generalised symmetric eigenproblem of a
+structure (private).
 
 LAPACK ``dtrsyl`` solves ``op(A) X + X op(B) = C`` (``A``, ``B`` upper
 quasi-triangular, i.e. real Schur forms) one 1x1 or 2x2 block at a time, with
@@ -143,3 +144,33 @@ def lyap_from_schur(T: np.ndarray, U: np.ndarray, W: np.ndarray, *, adjoint: boo
         raise SolverError(f"dtrsyl failed with info = {info}")
     X = U @ (Xt / scale) @ U.T
     return 0.5 * (X + X.T)
+
+
+def digest(*arrays: np.ndarray) -> bytes:
+    """A digest of float arrays (shapes and bytes): the key of a remembered result."""
+    import hashlib
+
+    h = hashlib.blake2b(digest_size=20)
+    for X in arrays:
+        X = np.ascontiguousarray(X, dtype=np.float64)
+        h.update(repr(X.shape).encode())
+        h.update(X.tobytes())
+    return h.digest()
+
+
+_EIGH_CACHE: dict[bytes, tuple[np.ndarray, np.ndarray]] = {}
+#: Eigen-decompositions kept (a 2040-DOF ``eigh`` takes seconds; the problem loader's
+#: modal damping and every realised plant need the same one).
+_EIGH_CACHE_SIZE = 4
+
+
+def generalized_modes(K: np.ndarray, M: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``eigh(K, M)``: eigenvalues and mass-normalised modes, remembered by a digest of
+    ``K`` and ``M`` (copies are returned)."""
+    key = digest(K, M)
+    if key not in _EIGH_CACHE:
+        if len(_EIGH_CACHE) >= _EIGH_CACHE_SIZE:
+            _EIGH_CACHE.clear()
+        _EIGH_CACHE[key] = sla.eigh(K, M)
+    lam, phi = _EIGH_CACHE[key]
+    return lam.copy(), phi.copy()

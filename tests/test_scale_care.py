@@ -77,7 +77,7 @@ def test_care_cache_returns_copies():
     assert np.linalg.norm(S2) > 0
 
 
-def test_modal_basis_is_cached_and_copied():
+def test_modal_basis_is_shared_and_copied():
     from fsf_opt.model.normal_modes import modal_basis
 
     p = load_problem("cantilever_beam:5")
@@ -121,3 +121,28 @@ def test_long_candidate_lists_are_prescreened_before_the_continuation(monkeypatc
     assert len(seen["candidates"]) == 6 and info["prescreen"]["applied"]
     assert len(shortlist) == 3
     assert any("pre-screen kept 6 of" in line for line in lines)
+
+
+def test_scale_nlp_max_dof_option_is_checked(tmp_path):
+    import argparse
+
+    from fsf_opt._errors import InputError
+    from fsf_opt.commands.scale import run_scale
+
+    args = argparse.Namespace(problems=["pad_chain"], sizes="5", out=str(tmp_path),
+                              quiet=True, nlp_max_dof=-1)
+    with pytest.raises(InputError, match="nlp-max-dof"):
+        run_scale(args)
+
+
+def test_scale_point_runs_the_nlp_up_to_the_given_dofs(monkeypatch):
+    from fsf_opt.commands import scale
+    from fsf_opt.optimise import design_search
+
+    class _D:
+        info = {"ratio": 1.5}
+    monkeypatch.setattr(design_search, "optimise_design", lambda p: _D())
+    row = scale.scale_point("pad_chain", 5, nlp_max_dof=4)
+    assert "nlp_s" not in row
+    row = scale.scale_point("pad_chain", 5, nlp_max_dof=5)
+    assert row["nlp_ratio"] == 1.5 and row["nlp_cpu_s"] >= 0

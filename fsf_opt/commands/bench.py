@@ -260,6 +260,8 @@ def run_bench(args: argparse.Namespace) -> int:
         return run_scale(args)
     if args.sizes is not None:
         raise InputError("`--sizes` applies to `bench --scale` only")
+    if getattr(args, "nlp_max_dof", None) is not None:
+        raise InputError("`--nlp-max-dof` applies to `bench --scale` only")
     t0 = time.perf_counter()
     plots: dict = {}
     rows = run_rows(list(args.problems) or list(DEFAULT_PROBLEMS),

@@ -184,6 +184,9 @@ def _add_bench(sub) -> None:
     sp.add_argument("--sizes", default=None,
                     help="with --scale: 1 to 50 comma-separated sizes within each family's "
                          "[family.min, family.max] (default: a built-in ladder)")
+    sp.add_argument("--nlp-max-dof", type=int, default=None,
+                    help="with --scale: time the NLP design up to this many DOFs "
+                         "(default 110; 402 reaches cantilever_beam:200)")
     sp.add_argument("--scheduler", default=None,
                     help="Dask scheduler of the nlp subset sweeps: threads (default), "
                          "processes, serial, or an address tcp://HOST:PORT")

@@ -4,7 +4,8 @@ For each family size the thesis transform is designed (``design_s``), its
 realised-loop index is evaluated (``objective_s``: the Lyapunov equation of the
 design and the CARE of the ``J_lqr`` bound, skipped above
 :data:`MAX_REALISED_STATES`), and its ideal loop is certified on the full model
-(``certify_s``); up to :data:`MAX_NLP_DOF` DOFs the NLP design
+(``certify_s``); up to :data:`MAX_NLP_DOF` DOFs (``--nlp-max-dof`` to change it, e.g.
+402 for the NLP exponent up to ``cantilever_beam:200``) the NLP design
 (``fsf-opt design --method nlp``, ``nlp_s``) is run as well.  Every stage has its wall
 time (``*_s``) and its CPU time (``*_cpu_s``, ``time.process_time``: on a shared
 machine the wall time measures the neighbours).  The empirical growth exponent ``k``
@@ -44,8 +45,8 @@ def _timed(row: dict, stage: str, fn):
     return out
 
 
-def scale_point(family: str, size: int) -> dict:
-    """Time the stages at one size."""
+def scale_point(family: str, size: int, nlp_max_dof: int = MAX_NLP_DOF) -> dict:
+    """Time the stages at one size (the NLP design up to ``nlp_max_dof`` DOFs)."""
     from fsf_opt.model.problem import load_problem
     from fsf_opt.realised.evaluate import objective, realised_loop
     from fsf_opt.thesis.baseline import transform_baseline
@@ -62,7 +63,7 @@ def scale_point(family: str, size: int) -> dict:
     row["ideal_states"] = int(cert.loops["ideal"].eigenvalues.size)
     row["ideal"] = cert.verdict
     row["method"] = cert.loops["ideal"].method
-    if p.structure.n_dof <= MAX_NLP_DOF:
+    if p.structure.n_dof <= nlp_max_dof:
         from fsf_opt.optimise.design_search import optimise_design
 
         nlp = _timed(row, "nlp_s", lambda: optimise_design(p))
@@ -127,12 +128,16 @@ def run_scale(args: argparse.Namespace) -> int:
     from fsf_opt.model.problem import family_bounds
 
     sizes = parse_sizes(args.sizes, {f: family_bounds(f) for f in fams})
+    nlp_max = getattr(args, "nlp_max_dof", None)
+    nlp_max = MAX_NLP_DOF if nlp_max is None else nlp_max
+    if isinstance(nlp_max, bool) or not isinstance(nlp_max, int) or nlp_max < 0:
+        raise InputError(f"`--nlp-max-dof` must be an integer >= 0; got {nlp_max!r}")
     jobs = [(f, n) for f in fams for n in (sizes or FAMILIES[f])]
     bar = ProgressBar(len(jobs), "scale", enabled=not getattr(args, "quiet", False))
     rows = []
     for f, n in jobs:
         try:
-            rows.append(scale_point(f, n))
+            rows.append(scale_point(f, n, nlp_max))
         except FsfError as exc:
             rows.append({"family": f, "size": n, "note": f"failed: {exc}"})
         bar.step(f"{f}:{n}")
@@ -148,7 +153,7 @@ def run_scale(args: argparse.Namespace) -> int:
             _t(r.get("nlp_ratio")), r.get("ideal", r.get("note", "")),
             r.get("method", ""))) + " |")
     lines += ["", "Empirical growth exponents k (t ~ n^k, n = ideal-loop states; wall and CPU; "
-              f"nlp only up to {MAX_NLP_DOF} DOFs):", ""]
+              f"nlp only up to {nlp_max} DOFs):", ""]
     for f, d in fits.items():
         lines.append(f"- {f}: " + ", ".join(f"{st[:-2]} {_k(k)}" for st, k in d.items()))
     text = "\n".join(lines) + "\n"

@@ -8,33 +8,21 @@ from __future__ import annotations
 
 import numpy as np
 
+from fsf_opt._linalg import generalized_modes
 from fsf_opt.model.problem import Problem
 
 #: Modes with ``omega`` below this fraction of the largest are not rescaled (rigid body).
 RIGID_BODY_RTOL = 1e-8
 
 
-_BASIS_CACHE: dict[int, tuple[object, np.ndarray, np.ndarray]] = {}
-#: Structures whose modal basis is kept (a 2040-DOF ``eigh`` takes seconds).
-_BASIS_CACHE_SIZE = 4
-
-
 def modal_basis(problem: Problem) -> tuple[np.ndarray, np.ndarray]:
     """Mass-normalised modes ``Phi`` and the velocity scales ``sigma`` (``omega``,
-    or 1 for rigid-body modes); cached per structure object (copies are returned)."""
-    from scipy.linalg import eigh
-
+    or 1 for rigid-body modes); the decomposition is shared (:func:`generalized_modes`)."""
     s = problem.structure
-    hit = _BASIS_CACHE.get(id(s))
-    if hit is not None and hit[0] is s:
-        return hit[1].copy(), hit[2].copy()
-    lam, phi = eigh(s.K, s.M)
+    lam, phi = generalized_modes(s.K, s.M)
     om = np.sqrt(np.clip(lam, 0.0, None))
     sigma = np.where(om > RIGID_BODY_RTOL * max(float(om.max()), 1e-300), om, 1.0)
-    if len(_BASIS_CACHE) >= _BASIS_CACHE_SIZE:
-        _BASIS_CACHE.clear()
-    _BASIS_CACHE[id(s)] = (s, phi, sigma)
-    return phi.copy(), sigma.copy()
+    return phi, sigma
 
 
 def modal_state_space(problem: Problem, *, C: np.ndarray | None = None,

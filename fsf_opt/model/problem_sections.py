@@ -279,9 +279,9 @@ def check_x0(x0: Any, s: Structure) -> None:
 def with_modal_damping(s: Structure, zeta: float) -> Structure:
     """Add inherent modal damping ``C += M Phi diag(2 zeta omega) Phi^T M`` (mass-normalised
     modes ``Phi``), the optional ``weights.damping_ratio`` of a problem file."""
-    from scipy.linalg import eigh
+    from fsf_opt._linalg import generalized_modes
 
-    lam, phi = eigh(s.K, s.M)
+    lam, phi = generalized_modes(s.K, s.M)
     om = np.sqrt(np.clip(lam, 0.0, None))
     Mphi = s.M @ phi
     C = s.C + (Mphi * (2 * zeta * om)) @ Mphi.T

@@ -115,18 +115,6 @@ _CARE_CACHE_SIZE = 4
 CARE_CACHE_STATES = 3000
 
 
-def _care_key(A, B, Q, R) -> bytes:
-    """A digest of the CARE's data (shapes and bytes): equal inputs, equal solution."""
-    import hashlib
-
-    h = hashlib.blake2b(digest_size=20)
-    for X in (A, B, Q, R):
-        X = np.ascontiguousarray(X, dtype=np.float64)
-        h.update(repr(X.shape).encode())
-        h.update(X.tobytes())
-    return h.digest()
-
-
 def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
                G0: np.ndarray | None = None) -> np.ndarray:
     """Stabilising CARE solution (symmetrised): Schur method, then Newton-Kleinman from
@@ -134,7 +122,7 @@ def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     :data:`LARGE_CARE` states on, with ``G0``, Newton-Kleinman is tried first and kept
     if its relative residual (:func:`care_residual`) is at most ``1e-12``.
 
-    A solution is remembered by a digest of ``(A, B, Q, R)`` (:func:`_care_key`; up to
+    A solution is remembered by a digest of ``(A, B, Q, R)`` (:func:`fsf_opt._linalg.digest`; up to
     :data:`CARE_CACHE_STATES` states), so that the same CARE posed twice (the thesis
     LQR and the realised plant's ``J_lqr`` of an elastic structure) is solved once.
 
@@ -143,7 +131,9 @@ def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
     NotStabilisableError
         When neither succeeds.
     """
-    key = _care_key(A, B, Q, R) if A.shape[0] <= CARE_CACHE_STATES else None
+    from fsf_opt._linalg import digest
+
+    key = digest(A, B, Q, R) if A.shape[0] <= CARE_CACHE_STATES else None
     if key is not None and key in _CARE_CACHE:
         return _CARE_CACHE[key].copy()
     S = _solve_care(A, B, Q, R, G0)
