@@ -2,8 +2,8 @@ r"""Certificates for an ordinary LTI loop :math:`\dot x = A x` (the realised loo
 
 * **Eigen test**: Hurwitz test, i.e. the Matignon test at order 1.
 * **Lyapunov certificate**: :math:`P` from the Lyapunov equation
-  :math:`A_s^{\mathsf T} P + P A_s = -I` (Bartels-Stewart,
-  :func:`scipy.linalg.solve_continuous_lyapunov`) on the balanced, scaled
+  :math:`A_s^{\mathsf T} P + P A_s = -I` (Bartels-Stewart from one real Schur form
+  with the blocked Sylvester kernel of :mod:`fsf_opt._linalg`) on the balanced, scaled
   :math:`A_s` (:mod:`verification._balance`), re-checked in numpy exactly as the
   LMIs of :mod:`verification._lmi` (:math:`\lambda_{\min}(P) \ge \varepsilon\|P\|`,
   :math:`\lambda_{\max}(A_s^{\mathsf T}P + PA_s) \le -2\varepsilon\|A_s\|\|P\|`).
@@ -37,9 +37,9 @@ from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
-import scipy.linalg as sla
 
 from fsf_opt._errors import InputError
+from fsf_opt._linalg import lyap_from_schur, real_schur
 from fsf_opt._validate import as_square_matrix, check_interval, check_options, check_positive
 
 from ._balance import Balanced, balance
@@ -58,8 +58,9 @@ def _lyapunov_attempt(bal: Balanced, rel: float) -> dict:
     As = bal.mats[0]
     n = As.shape[0]
     t0 = time.perf_counter()
-    try:
-        P = sla.solve_continuous_lyapunov(As.T, -np.eye(n))
+    try:  # A'P + PA + I = 0: Schur form and the blocked (level-3) Bartels-Stewart solve
+        T, U = real_schur(As)
+        P = lyap_from_schur(T, U, np.eye(n), adjoint=True)
     except Exception as exc:  # singular Sylvester operator and the like
         return {
             "method": LYAPUNOV,

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from fsf_opt._errors import InputError
 from fsf_opt._io import check_output_dir, json_bytes, write_artefacts
+from fsf_opt._timing import timed_stage
 from fsf_opt.commands._checks import check_float, check_int, check_scheduler
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import Problem, load_problem
@@ -92,9 +93,11 @@ def run_design(args: argparse.Namespace) -> int:
                              min_decay=args.min_margin, min_ideal_margin=args.min_ideal_margin,
                              validate=args.validate, scheduler=args.scheduler,
                              progress=progress)
-    design = design.with_(info=dict(design.info, verification=verification_summary(problem,
-                                                                                   design)))
-    realisations = compare_realisations(shipped, design, own=problem)
+    design = design.with_(info=dict(design.info, verification=timed_stage(
+        progress, "certificates of the ideal and realised loops",
+        lambda: verification_summary(problem, design))))
+    realisations = timed_stage(progress, "realisation variants",
+                               lambda: compare_realisations(shipped, design, own=problem))
     design = design.with_(objective=dict(design.objective, realisations=realisations))
     path = write_artefacts(out, {"design.json": json_bytes(design.to_dict())})["design.json"]
     obj = design.objective

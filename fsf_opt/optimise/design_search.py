@@ -58,6 +58,7 @@ from fractions import Fraction
 import numpy as np
 
 from fsf_opt._errors import FsfError, InputError, SolverError
+from fsf_opt._timing import timed_stage
 from fsf_opt._validate import check_interval
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.orders import base_denominator, format_order, parse_order
@@ -190,10 +191,10 @@ def optimise_design(problem, *, budget: int | None = None, min_decay: float = 0.
         problem, budget, min_decay, min_ideal_margin, candidates, orders, progress)
     say = progress
     with blas_threads(1):
-        J_lqr = _timed(say, "J_lqr (full-state LQR of the realised plant)",
-                       lambda: lqr_bound(problem))
-        baseline, base_info = _timed(say, "thesis transform baseline",
-                                     lambda: _baseline(problem))
+        J_lqr = timed_stage(say, "nlp: J_lqr (full-state LQR of the realised plant)",
+                            lambda: lqr_bound(problem))
+        baseline, base_info = timed_stage(say, "nlp: thesis transform baseline",
+                                          lambda: _baseline(problem))
         stages: list = []
         shortlist, sel_info = _shortlist(problem, cands, ords, budget, decay, stages, say)
         main = _polish_shortlist(problem, shortlist, ords, budget, decay, margin, J_lqr,
@@ -220,18 +221,6 @@ def optimise_design(problem, *, budget: int | None = None, min_decay: float = 0.
     m = IdealLoop(problem, main.channels).m
     return Design(problem=problem.name, method="nlp", channels=main.channels, gain=main.gain,
                   base_order=Fraction(1, m), solver=solver, info=info)
-
-
-def _timed(say, what: str, run: Callable[[], object]):
-    """``run()``, with a progress line before and after (CPU and wall seconds)."""
-    if say is None:
-        return run()
-    say(f"nlp: {what} ...")
-    t0, c0 = time.perf_counter(), time.process_time()
-    out = run()
-    say(f"nlp: {what} done ({time.perf_counter() - t0:.1f} s wall, "
-        f"{time.process_time() - c0:.1f} s CPU)")
-    return out
 
 
 def _baseline(problem):

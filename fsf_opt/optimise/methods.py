@@ -11,6 +11,7 @@ from __future__ import annotations
 import time
 from pathlib import Path
 
+from fsf_opt._timing import timed_stage
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import Problem
 
@@ -30,7 +31,8 @@ def make_design(problem: Problem, method: str, *, budget: int | None = None,
 
     t0 = time.perf_counter()
     if method in BASELINES:
-        design = BASELINES[method](problem).design
+        design = timed_stage(progress, f"{method}: thesis design",
+                             lambda: BASELINES[method](problem).design)
     elif method == "nlp-robust":
         from fsf_opt.optimise.robust_design import robust_optimise
 
@@ -44,7 +46,9 @@ def make_design(problem: Problem, method: str, *, budget: int | None = None,
         design = optimise_design(problem, budget=budget, min_decay=min_decay,
                                  min_ideal_margin=min_ideal_margin, validate=validate,
                                  scheduler=scheduler, progress=progress)
-    design = _with_objective(problem, design).with_(problem=problem_reference(problem))
+    design = timed_stage(progress, f"{method}: J and J_lqr on the realised loop",
+                         lambda: _with_objective(problem, design))
+    design = design.with_(problem=problem_reference(problem))
     solver = dict(design.solver)
     solver.setdefault("wall_s", time.perf_counter() - t0)
     solver["total_wall_s"] = time.perf_counter() - t0
