@@ -58,8 +58,16 @@ def sigint_handler() -> Iterator[None]:
         return
     _state["requested"] = False
     previous = signal.signal(signal.SIGINT, _handler)
+    interrupted = False
     try:
         yield
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
     finally:
         signal.signal(signal.SIGINT, previous)
-        _state["requested"] = False
+        # after an interrupt the flag stays set: the worker threads of a sweep, still
+        # running (joined at exit), must see it and stop instead of finishing every
+        # queued subset (it was reset here, and Ctrl-C took 10-30 s during a sweep)
+        if not interrupted:
+            _state["requested"] = False

@@ -146,3 +146,32 @@ def test_scale_point_runs_the_nlp_up_to_the_given_dofs(monkeypatch):
     assert "nlp_s" not in row
     row = scale.scale_point("pad_chain", 5, nlp_max_dof=5)
     assert row["nlp_ratio"] == 1.5 and row["nlp_cpu_s"] >= 0
+
+
+def test_timed_stage_reports_before_and_after():
+    from fsf_opt._timing import timed_stage
+
+    lines = []
+    assert timed_stage(lines.append, "stage x", lambda: 42) == 42
+    assert lines[0] == "stage x ..." and lines[1].startswith("stage x done (")
+    assert "s CPU)" in lines[1]
+    assert timed_stage(None, "quiet", lambda: 7) == 7
+
+
+def test_an_interrupt_stays_visible_to_worker_threads():
+    """After Ctrl-C leaves the CLI's handler, sweep workers still running must see the
+    request (it used to be reset, so each queued subset ran to the end)."""
+    from fsf_opt import _interrupt
+
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with _interrupt.sigint_handler():
+                _interrupt._state["requested"] = True
+                raise KeyboardInterrupt
+        assert _interrupt.requested()
+        with pytest.raises(ValueError):
+            with _interrupt.sigint_handler():
+                raise ValueError("not an interrupt")
+        assert not _interrupt.requested()  # entry resets it; other errors leave it clear
+    finally:
+        _interrupt._state["requested"] = False

@@ -220,6 +220,9 @@ def _stage(name: str, res, init: str) -> dict:
 
 def _subset_task(task) -> dict:
     """Polish one subset (a :func:`run_sweep` task; picklable)."""
+    from fsf_opt._interrupt import raise_if_requested
+
+    raise_if_requested()  # after Ctrl-C the queued subsets end at once
     problem, dofs, orders, decay, margin, J_lqr, baseline, label, max_iter = task
     t0 = time.perf_counter()
     with blas_threads(1):

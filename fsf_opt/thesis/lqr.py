@@ -112,7 +112,7 @@ def care_residual(A, B, Q, R, S) -> float:
 _CARE_CACHE: dict[bytes, np.ndarray] = {}
 #: CARE solutions kept (:func:`solve_care`); only up to :data:`CARE_CACHE_STATES` states.
 _CARE_CACHE_SIZE = 4
-CARE_CACHE_STATES = 3000
+CARE_CACHE_STATES = 2000
 
 
 def solve_care(A: np.ndarray, B: np.ndarray, Q: np.ndarray, R: np.ndarray,
