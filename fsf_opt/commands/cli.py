@@ -136,6 +136,9 @@ def _add_design(sub) -> None:
                     help="nlp: robust design (damping floor on scenarios of the problem's "
                          "[uncertainty] box, or of +-PCT %% on M, K, K_V, until the box "
                          "certificate passes)")
+    sp.add_argument("--objective", choices=("nominal", "mean"), default=None,
+                    help="with --robust: minimise the nominal J (default) or its mean over "
+                         "the box scenarios")
     sp.add_argument("--min-damping", type=float, default=None, metavar="ZETA",
                     help="with --robust: required damping ratio (default: [uncertainty] "
                          "min_damping, else 1e-4)")

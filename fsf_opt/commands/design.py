@@ -58,6 +58,8 @@ def check_robust_options(args: argparse.Namespace) -> None:
     if robust is None and args.method != "nlp-robust":
         if getattr(args, "min_damping", None) is not None:
             raise InputError("`--min-damping` needs `--robust` (the robust design)")
+        if getattr(args, "objective", None) not in (None, "nominal"):
+            raise InputError("`--objective mean` needs `--robust` (the robust design)")
         return
     if args.method not in ("nlp", "nlp-robust"):
         raise InputError(f"`--robust` needs `--method nlp`; got `--method {args.method}`")
@@ -93,6 +95,7 @@ def run_design(args: argparse.Namespace) -> int:
                                     min_decay=args.min_margin,
                                     min_ideal_margin=args.min_ideal_margin,
                                     min_damping=args.min_damping, scheduler=args.scheduler,
+                                    objective=getattr(args, "objective", None) or "nominal",
                                     progress=progress)
     else:
         design = make_design(problem, args.method, budget=args.budget,
@@ -165,6 +168,11 @@ def robust_lines(design: Design) -> list[str]:
              f"  robust over the box ({box}; damping floor {rob['floor']:.3g}): "
              f"{str(rob['verdict']).upper()} after {len(rob['rounds'])} round(s), "
              f"{len(rob['scenarios'])} scenarios ({rob['cpu_s']:.1f} CPU s)"]
+    mean = rob.get("mean")
+    if mean:
+        lines.insert(1, f"  mean J over {mean['scenarios']} scenarios (--objective mean): "
+                        f"{mean['robust_J_mean']:.6g} (robust) vs {mean['nominal_J_mean']:.6g} "
+                        "(nominal design)")
     for name, v in (rob.get("certificate") or {}).get("loops", {}).items():
         lines.append(f"    {name} loop: {v['verdict']} ({v.get('reason', '')})")
     return lines

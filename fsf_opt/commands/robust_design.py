@@ -119,7 +119,7 @@ def summary(v: dict) -> dict:
 def make_robust_design(problem, robust="problem", *, budget=None, min_decay: float = 0.0,
                        min_ideal_margin=None, min_damping=None, loop: str = "both",
                        max_cpu: float = DESIGN_CERT_CPU, max_rounds: int = 6,
-                       scheduler=None, progress=None) -> Design:
+                       objective: str = "nominal", scheduler=None, progress=None) -> Design:
     """The nominal NLP design, then the robust cutting-plane design from it, with the
     objective on the realised loop filled in (:func:`fsf_opt.optimise.methods.make_design`)."""
     from fsf_opt.optimise.methods import make_design
@@ -133,7 +133,7 @@ def make_robust_design(problem, robust="problem", *, budget=None, min_decay: flo
                       progress=progress)
     return make_design(problem, "nlp-robust", nominal=nominal, uncertainty=unc, floor=floor,
                        certificate=check, max_rounds=max_rounds, min_decay=min_decay,
-                       progress=progress)
+                       objective=objective, progress=progress)
 
 
 _ORDER = ("not robust", "inconclusive", "marginal", "robust")

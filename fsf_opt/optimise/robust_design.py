@@ -1,7 +1,9 @@
 """``--method nlp --robust``: the scenario / cutting-plane robust design (issue 9, item 4).
 
-The NLP minimises the **nominal** index ``J`` of the realised loop subject to the
-damping floor on a growing set of *scenarios* (:mod:`fsf_opt.optimise.scenarios`):
+The NLP minimises the **nominal** index ``J`` of the realised loop (or, with
+``objective="mean"``, the mean of ``J`` over the box scenarios:
+:class:`fsf_opt.optimise.scenarios.ScenarioMean`) subject to the damping floor on a
+growing set of *scenarios* (:mod:`fsf_opt.optimise.scenarios`):
 
 1. the nominal design (:func:`fsf_opt.optimise.design_search.optimise_design`) chooses
    the sensor DOFs and gives the start ``F0``;
@@ -33,12 +35,15 @@ from fractions import Fraction
 
 import numpy as np
 
-from fsf_opt._errors import SolverError
+from fsf_opt._errors import InputError, SolverError
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.uncertainty import Uncertainty
-from fsf_opt.optimise.scenarios import ScenarioConstraint, scenario_loops
+from fsf_opt.optimise.scenarios import ScenarioConstraint, ScenarioMean, scenario_loops
 
-__all__ = ["FLOOR_SLACK", "MAX_VERTICES", "Scenario", "robust_optimise"]
+__all__ = ["FLOOR_SLACK", "MAX_VERTICES", "OBJECTIVES", "Scenario", "robust_optimise"]
+
+#: What the robust NLP minimises: the nominal ``J`` or its mean over the box scenarios.
+OBJECTIVES = ("nominal", "mean")
 
 #: Relative slack on the damping floor in the NLP (the design aims at ``1.1 zeta``).
 FLOOR_SLACK = 0.1
@@ -121,8 +126,9 @@ def feasible_start(F: np.ndarray, con: ScenarioConstraint) -> np.ndarray:
 
 
 def solve_scenarios(problem, channels, F0: np.ndarray, con: ScenarioConstraint, *,
-                    min_decay: float, say=None):
-    """The nominal-``J`` polish under ``con``, warm-started at ``F0`` (an IPOPT result)."""
+                    min_decay: float, say=None, mean: ScenarioMean | None = None):
+    """The nominal-``J`` polish under ``con`` (plus ``mean``, the other scenarios' ``J``,
+    for the mean objective), warm-started at ``F0`` (an IPOPT result)."""
     from fsf_opt.optimise.nlp import design_output_feedback
     from fsf_opt.optimise.selection import balanced_loop
 
@@ -136,13 +142,13 @@ def solve_scenarios(problem, channels, F0: np.ndarray, con: ScenarioConstraint, 
     return design_output_feedback(
         loop.A, loop.B, loop.C, **loop.kwargs(), F0=F0, min_decay=min_decay,
         constraint=con, solver_options=ROBUST_IPOPT, progress=report,
-        raise_on_failure=False, max_homotopy_steps=8)
+        raise_on_failure=False, max_homotopy_steps=8, penalty=mean)
 
 
 def robust_optimise(problem, unc: Uncertainty, nominal: Design, *, floor: float,
                     certificate: Callable[[Design, list], dict], loop: str = "both",
                     max_rounds: int = 6, min_decay: float = 0.0, seed: int = 0,
-                    progress=None) -> Design:
+                    objective: str = "nominal", progress=None) -> Design:
     """The robust design (module docstring) from the nominal NLP design ``nominal``.
 
     Parameters
@@ -158,6 +164,9 @@ def robust_optimise(problem, unc: Uncertainty, nominal: Design, *, floor: float,
         model's box where it is missed (``None``: the nominal truth model).
     loop
         The loops constrained at every scenario: ``ideal``, ``realised`` or ``both``.
+    objective
+        ``"nominal"`` (the nominal ``J``) or ``"mean"`` (the mean of ``J`` over the
+        nominal point and the box scenarios of each round).
 
     Raises
     ------
@@ -166,6 +175,9 @@ def robust_optimise(problem, unc: Uncertainty, nominal: Design, *, floor: float,
     """
     from fsf_opt.realised.evaluate import lqr_bound
 
+    if objective not in OBJECTIVES:
+        raise InputError(f"`--objective` must be one of {', '.join(OBJECTIVES)}; got "
+                         f"{objective!r}")
     say = progress or (lambda _msg: None)
     t0, c0 = time.perf_counter(), time.process_time()
     J_lqr = lqr_bound(problem)
@@ -179,11 +191,12 @@ def robust_optimise(problem, unc: Uncertainty, nominal: Design, *, floor: float,
     for r in range(max_rounds):
         say(f"nlp robust: round {r + 1}, {len(scen)} scenarios, floor {zeta:.3g}")
         con = scenario_constraint(scen, zeta, loop)
-        if r == 0 and np.all(con(F)[0] >= 0):  # the nominal optimum meets every scenario
+        mean = ScenarioMean(scen) if objective == "mean" else None
+        if r == 0 and mean is None and np.all(con(F)[0] >= 0):  # the nominal optimum
             res = _Kept(F=F, J=float(nominal.objective.get("J", nominal.info.get("J"))))
-        else:
+        else:                                                   # meets every scenario
             res = solve_scenarios(problem, chans, feasible_start(F, con), con,
-                                  min_decay=min_decay, say=say)
+                                  min_decay=min_decay, say=say, mean=mean)
         if not res.success and rounds:  # keep the last design that met its scenarios
             rounds[-1]["next_round_failed"] = f"IPOPT {res.status}: {res.message}"[:300]
             break
@@ -200,6 +213,7 @@ def robust_optimise(problem, unc: Uncertainty, nominal: Design, *, floor: float,
         rounds.append({"round": r + 1, "scenarios": len(scen), "design_floor": zeta,
                        "J": float(res.J),
                        "ratio": float(res.J / J_lqr), "status": res.status,
+                       **_mean_of(mean, F, float(res.J)),
                        "iterations": int(res.iterations), "wall_s": float(res.wall_s),
                        "worst_scenario": worst[0], "worst_scenario_margin_rad": worst[1],
                        "verdict": verdict["verdict"],
@@ -214,8 +228,24 @@ def robust_optimise(problem, unc: Uncertainty, nominal: Design, *, floor: float,
             slack = min(3 * slack, MAX_SLACK)
             zeta = floor * (1.0 + slack)
         scen += new
-    return _finish(problem, nominal, design, unc, scen, rounds, verdict, floor, J_lqr,
-                   time.perf_counter() - t0, time.process_time() - c0)
+    design = _finish(problem, nominal, design, unc, scen, rounds, verdict, floor, J_lqr,
+                     time.perf_counter() - t0, time.process_time() - c0)
+    design.info["robust"]["objective"] = objective
+    if objective == "mean":   # the nominal design's mean over the same scenarios, beside
+        last = ScenarioMean(scen)
+        design.info["robust"]["mean"] = {
+            "robust_J_mean": _mean_of(last, F, rounds[-1]["J"])["J_mean"],
+            "nominal_J_mean": _mean_of(last, np.asarray(nominal.gain, float),
+                                       float(nominal.objective.get("J", np.nan)))["J_mean"],
+            "scenarios": last.count + 1}
+    return design
+
+
+def _mean_of(mean: ScenarioMean | None, F: np.ndarray, J0: float) -> dict:
+    """``{"J_mean": (J_0 + sum_s J_s) / (S + 1)}`` for the mean objective, else ``{}``."""
+    if mean is None:
+        return {}
+    return {"J_mean": float((J0 + sum(mean.values(F))) / (mean.count + 1))}
 
 
 @dataclass(frozen=True)

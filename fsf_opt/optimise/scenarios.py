@@ -30,7 +30,7 @@ import scipy.linalg as sla
 
 from fsf_opt.fractional.expanded import Channel
 
-__all__ = ["LoopAngles", "ScenarioConstraint", "floor_angle", "scenario_loops"]
+__all__ = ["LoopAngles", "ScenarioConstraint", "ScenarioMean", "floor_angle", "scenario_loops"]
 
 
 def floor_angle(kind: str, m: int, zeta: float) -> float:
@@ -140,3 +140,64 @@ class ScenarioConstraint:
     def margins(self, G: np.ndarray) -> list[tuple[str, float]]:
         """``[(loop name, min |arg lambda| - theta)]`` at ``G`` (rad)."""
         return [(lp.name, lp.margin(G)) for lp in self.loops]
+
+
+class ScenarioMean:
+    """Penalty hook of :func:`fsf_opt.optimise.nlp.design_output_feedback` for the mean
+    objective of ``--robust --objective mean``: ``sum_s J_s(F)`` and its gradient over the
+    realised loops of the box scenarios other than the nominal one (the NLP's own ``J``
+    is the nominal one), so that the NLP minimises ``J_0 + sum_s J_s``, i.e. ``S + 1``
+    times the mean over the scenarios.  Each ``J_s`` is the realised-loop index of
+    :mod:`fsf_opt.realised.performance` (the same Lyapunov solves and exact gradient);
+    a scenario loop that is not stable gives ``inf`` (outside the NLP's domain).
+    """
+
+    def __init__(self, scenarios: Sequence, *, rtol: float | None = None):
+        from fsf_opt.realised.evaluate import realised_loop
+
+        self.names = []
+        self.loops = []
+        for s in scenarios:
+            if s.q is None or s.kind == "nominal":
+                continue
+            rl = realised_loop(s.problem, tuple(s.channels))
+            self.names.append(s.name)
+            self.loops.append((rl.A, rl.B, rl.C, rl.Q, rl.R, rl.X0))
+        self.rtol = rtol
+        self._cache: dict[bytes, tuple[float, np.ndarray]] = {}
+
+    @property
+    def count(self) -> int:
+        """Scenarios in the sum."""
+        return len(self.loops)
+
+    def values(self, F: np.ndarray) -> list[float]:
+        """``J_s(F)`` of every scenario in the sum (``inf`` where its loop is unstable)."""
+        from fsf_opt.realised.performance import _evaluate
+
+        F = np.asarray(F, dtype=np.float64)
+        kw = {} if self.rtol is None else {"rtol": self.rtol}
+        return [float(_evaluate(*lp[:3], F, *lp[3:], gradient=False, **kw).J)
+                for lp in self.loops]
+
+    def __call__(self, F: np.ndarray) -> tuple[float, np.ndarray]:
+        from fsf_opt.realised.performance import _evaluate
+
+        F = np.asarray(F, dtype=np.float64)
+        key = F.tobytes()
+        hit = self._cache.get(key)
+        if hit is not None:
+            return hit
+        total, grad = 0.0, np.zeros_like(F)
+        kw = {} if self.rtol is None else {"rtol": self.rtol}
+        for lp in self.loops:
+            ev = _evaluate(*lp[:3], F, *lp[3:], gradient=True, **kw)
+            if not ev.stable or not np.isfinite(ev.J):
+                total, grad = np.inf, np.zeros_like(F)
+                break
+            total += float(ev.J)
+            grad += ev.gradient
+        if len(self._cache) > 32:
+            self._cache.clear()
+        self._cache[key] = (total, grad)
+        return total, grad
