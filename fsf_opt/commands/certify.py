@@ -81,6 +81,7 @@ def _with_realisations(cert, shipped, problem, design):
     parts = [f"{r['name']} [{r['band'][0]:.4g}, {r['band'][1]:.4g}] rad/s x {r['sections']}: "
              f"{describe_variant(r)}" for r in s["variants"]]
     verdict = dependence_verdict(s).replace("realisation-dependent", "REALISATION-DEPENDENT")
-    finding = f"Across realisations of the fractional channels ({'; '.join(parts)}): {verdict}."
+    listed = f" ({'; '.join(parts)})" if parts else ""
+    finding = f"Across realisations of the fractional channels{listed}: {verdict}."
     return dataclasses.replace(cert, findings=tuple(cert.findings) + (finding,),
                                meta=dict(cert.meta, realisations=s))
