@@ -79,10 +79,13 @@ def eigen(A: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def on_principal_sheet(lam: np.ndarray, m: int, *, tol: float = 1e-9) -> np.ndarray:
-    """Boolean mask ``-pi/m < arg(lam) <= pi/m`` (with relative angular tolerance)."""
-    ang = np.angle(lam)
-    lim = np.pi / m
-    return (ang > -lim * (1 - tol)) & (ang <= lim * (1 + tol))
+    """Boolean mask ``|arg(lam)| <= pi/m`` (with relative angular tolerance).
+
+    The sector is closed: a real negative physical pole ``s = -r^m`` (an overdamped
+    closed-loop mode) is the conjugate pair ``r e^{+-i pi/m}`` on its two edges, kept
+    together as one mode so that the modal matrices stay conjugate-closed (a half-open
+    sheet kept only the upper one and could not pair it)."""
+    return np.abs(np.angle(lam)) <= np.pi / m * (1 + tol)
 
 
 def principal_modes(system: FractionalSystem | np.ndarray, m: int | None = None) -> Modes:

@@ -349,7 +349,13 @@ def _baseline(sec: dict, structure: Structure, n: int) -> dict:
     if "orders" in base:
         base["orders"] = ps.orders(base["orders"], "baseline.orders", n)
     if "retained_modes" in base:
-        ps.retained_modes(base["retained_modes"], structure)
+        k = ps.retained_modes(base["retained_modes"], structure)
+        orders = base.get("orders") or range(2 * n)
+        if "sensors" in base and 2 * int(k) != len(base["sensors"]) * len(orders):
+            got = len(base["sensors"]) * len(orders)
+            raise InputError(f"`baseline.retained_modes` = {k} needs 2 x {k} transform channels "
+                             f"(baseline.sensors x baseline.orders, thesis Eq 49); got {got}: "
+                             f"set retained_modes = {got / 2:g} or change the sensors or orders")
     return base
 
 
