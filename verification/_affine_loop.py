@@ -121,14 +121,13 @@ def realised_affine_loop(problem: Problem, design: Design, unc: Uncertainty) -> 
     eigenvalues it drops are the filters' own poles, real and negative for every ``q``,
     since no parameter enters a filter)."""
     from fsf_opt.realised.merged import merged_loop
-    from fsf_opt.realised.plant import realised_plant
 
     s = problem.structure
     N = s.n_dof
     ml = merged_loop(problem, design.channels, design.gain)
     A = ml.A
     n = A.shape[0]
-    plant = realised_plant(problem)
+    plant = ml.plant
     T = plant.T
     W = np.zeros((N, n))
     W[:, :2 * N] = T[:N]

@@ -47,6 +47,8 @@ class MergedLoop:
         The control ``u = U x``.
     n_plant : int
         Plant states (the first ones, as in the full loop).
+    plant : Plant
+        The realised plant (:func:`fsf_opt.realised.plant.realised_plant`) it was built on.
     dropped : ndarray
         The eigenvalues of the full loop that the merge removes (each group's filter
         poles, ``k - m`` times); real and negative.
@@ -56,6 +58,7 @@ class MergedLoop:
     U: np.ndarray
     n_plant: int
     dropped: np.ndarray
+    plant: object
 
 
 def _groups(filters) -> list[list[int]]:
@@ -122,7 +125,8 @@ def merged_loop(problem, channels, gain) -> MergedLoop:
         i0 = i1
     A[:n_p, :n_p] = plant.A
     A[:n_p] += plant.B @ U
-    return MergedLoop(A=A, U=U, n_plant=n_p, dropped=np.array(dropped, dtype=np.float64))
+    return MergedLoop(A=A, U=U, n_plant=n_p, dropped=np.array(dropped, dtype=np.float64),
+                      plant=plant)
 
 
 def _check_triangular(Af: np.ndarray) -> None:
