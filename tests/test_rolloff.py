@@ -79,6 +79,7 @@ def test_realised_loop_has_the_rolloff_poles_and_the_plant_filter_none():
 @pytest.mark.parametrize("value, want", [
     (None, None), ("none", None), (200, RollOff(200.0, 1)), ("2e4", RollOff(2e4, 1)),
     ("2e4, 3", RollOff(2e4, 3)), ({"frequency": 10.0, "order": 2}, RollOff(10.0, 2)),
+    (RollOff(7.0, 3), RollOff(7.0, 3)),
 ])
 def test_parse_rolloff(value, want):
     assert parse_rolloff(value) == want

@@ -107,8 +107,8 @@ def cascade(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
 def parse_rolloff(value: object, field: str = "realisation.rolloff") -> RollOff | None:
     """A roll-off from a problem file, ``design.json`` or the command line.
 
-    Accepted: ``None`` or ``"none"`` (no roll-off); a number ``w_r``; a string ``"W"`` or
-    ``"W,ORDER"``; a table ``{frequency = W, order = M}``.
+    Accepted: ``None`` or ``"none"`` (no roll-off); a :class:`RollOff`; a number ``w_r``;
+    a string ``"W"`` or ``"W,ORDER"``; a table ``{frequency = W, order = M}``.
 
     Raises
     ------
@@ -119,6 +119,8 @@ def parse_rolloff(value: object, field: str = "realisation.rolloff") -> RollOff 
             f"{MAX_ROLLOFF_ORDER}) or {{frequency = W, order = M}}")
     if value is None or (isinstance(value, str) and value.strip().lower() == "none"):
         return None
+    if isinstance(value, RollOff):   # already parsed (checked when it was made)
+        return value
     if isinstance(value, dict):
         extra = set(value) - {"frequency", "order"}
         if extra or "frequency" not in value:
