@@ -46,10 +46,25 @@ def test_channel_response_is_filter_times_lowpass(order, m):
     want = _response(*plain.state_space(), w) * roll.frequency_response(w)
     got = _response(*rolled.state_space(), w)
     np.testing.assert_allclose(got, want, rtol=1e-9)
-    # the low-pass itself: |L(j w_r)| = 2^(-m/2), phase -m pi/4
+    # the low-pass itself: lags at 300 * 2^((2k - m - 1)/2); phase -m pi/4 at w_r
     L = roll.frequency_response([300.0])[0]
-    assert abs(L) == pytest.approx(2.0 ** (-m / 2), rel=1e-12)
+    corners = 300.0 * 2.0 ** ((2 * np.arange(1, m + 1) - m - 1) / 2)
+    assert abs(L) == pytest.approx(np.prod(1 / np.sqrt(1 + (300.0 / corners) ** 2)), rel=1e-12)
     assert np.angle(L) == pytest.approx(-m * np.pi / 4, rel=1e-12)
+
+
+@pytest.mark.parametrize("m", [1, 2, 3, 4])
+def test_rolloff_poles_are_distinct_lags(m):
+    """Unit DC gain, poles ``-w_k`` exact and a factor 2 apart (no Jordan block: equal lags
+    made the realised loop's eigen test undecided)."""
+    roll = RollOff(300.0, m)
+    A, B, C, D = roll.state_space()
+    assert _response(A, B, C, D, [0.0])[0] == pytest.approx(1.0, rel=1e-14)
+    assert np.all(np.triu(A, 1) == 0.0)
+    w = -np.diag(A)
+    np.testing.assert_allclose(w, roll.corners(), rtol=0)
+    np.testing.assert_allclose(w[1:] / w[:-1], 2.0, rtol=1e-15)
+    assert np.sqrt(w[0] * w[-1]) == pytest.approx(300.0, rel=1e-15)
 
 
 def test_cascade_keeps_poles_exact():
@@ -57,8 +72,9 @@ def test_cascade_keeps_poles_exact():
     B, C, D = np.array([[1.0], [0.0]]), np.array([[0.0, 3.0]]), np.array([[0.5]])
     As, Bs, Cs, Ds = cascade(A, B, C, D, RollOff(7.0, 2))
     assert np.allclose(np.triu(As, 1), 0.0)       # still lower triangular
-    assert sorted(np.diag(As)) == [-7.0, -7.0, -5.0, -1.0]
-    assert Ds[0, 0] == 0.0 and Bs[2, 0] == 7.0 * 0.5
+    w1, w2 = 7.0 / np.sqrt(2.0), 7.0 * np.sqrt(2.0)
+    np.testing.assert_allclose(sorted(np.diag(As)), [-w2, -5.0, -w1, -1.0], rtol=1e-15)
+    assert Ds[0, 0] == 0.0 and Bs[2, 0] == pytest.approx(w1 * 0.5, rel=1e-15)
 
 
 def test_realised_loop_has_the_rolloff_poles_and_the_plant_filter_none():
@@ -73,7 +89,8 @@ def test_realised_loop_has_the_rolloff_poles_and_the_plant_filter_none():
     assert b.A.shape[0] == a.A.shape[0] + 2 * len(chans)
     assert b.plant.A.shape == a.plant.A.shape       # the plant (its own filter) unchanged
     open_poles = np.linalg.eigvals(b.A)
-    assert np.sum(np.isclose(open_poles, -50.0, atol=1e-6)) >= 2 * len(chans) - 2
+    for wk in (50.0 / np.sqrt(2.0), 50.0 * np.sqrt(2.0)):   # once per channel, not defective
+        assert np.sum(np.isclose(open_poles, -wk, rtol=1e-9, atol=0)) == len(chans)
 
 
 @pytest.mark.parametrize("value, want", [
@@ -198,3 +215,15 @@ def test_truth_model_keeps_the_designs_realisation():
     truth, labels = truth_problem(p)
     assert truth.structure.n_dof > p.structure.n_dof and labels["y5"] != "y5"
     assert (truth.band, truth.sections, truth.rolloff) == ((1.0, 1e6), 12, RollOff(3e5, 2))
+
+
+def test_second_order_rolloff_loop_is_certified(tmp_path):
+    """Regression: with equal lags (a Jordan block per channel) every eigenvalue of this
+    realised loop was 'cannot be told from 0' and the verdict INCONCLUSIVE."""
+    out = tmp_path / "d"
+    assert main(["design", "abe_beam_realistic", "--method", "transform", "--rolloff",
+                 "2e4,2", "--out", str(out), "--quiet"]) == 0
+    assert main(["certify", str(out), "--loop", "realised", "--quiet"]) == 0
+    cert = json.loads((out / "certificate.json").read_text())
+    assert cert["verdict"] == "certified" and cert["certified"] is True
+    assert "cannot be told from 0" not in json.dumps(cert)

@@ -285,12 +285,10 @@ def with_modal_damping(s: Structure, zeta: float) -> Structure:
     om = np.sqrt(np.clip(lam, 0.0, None))
     Mphi = s.M @ phi
     C = s.C + (Mphi * (2 * zeta * om)) @ Mphi.T
-    return Structure(M=s.M, K=s.K, D=s.D, C=0.5 * (C + C.T), K_V=s.K_V, b=s.b,
-                     dof_labels=s.dof_labels, actuator_labels=s.actuator_labels, name=s.name)
+    return s._evolve(C=0.5 * (C + C.T))  # symmetric PSD by construction
 
 
 def with_name(s: Structure, name: str) -> Structure:
-    return Structure(M=s.M, K=s.K, D=s.D, C=s.C, K_V=s.K_V, b=s.b, dof_labels=s.dof_labels,
-                     actuator_labels=s.actuator_labels, name=name)
+    return s._evolve(name=str(name))
 
 

@@ -5,7 +5,11 @@ a constant gain ``~ wh^h`` above its band, and an integer channel (``D^0``, ``D^
 filter at all: the realised controller keeps its full gain at every FE mode above the band,
 where the structure is least damped and least well known.  A roll-off puts the low-pass
 
-.. math:: L(s) = \\left(\\frac{w_r}{s + w_r}\\right)^m
+.. math:: L(s) = \\prod_{k=1}^{m} \\frac{w_k}{s + w_k}, \\qquad
+          w_k = w_r\\, 2^{(2k - m - 1)/2}
+
+(``m`` lags whose corners are spaced by a factor 2 and centred geometrically on ``w_r``;
+unit DC gain, phase ``-m pi/4`` at ``w_r``; order 1 is the lag ``w_r / (s + w_r)``)
 
 after every channel filter (the plant's own viscoelastic filter is physics, not control,
 and never gets one).  It is part of the controller: the design is optimised with it, the
@@ -13,8 +17,13 @@ realised loop is certified with it, and ``fsf-opt implement`` discretises it.  I
 the index: :func:`fsf_opt.realised.variants.compare_realisations` reports ``J/J_lqr`` of the
 same gain without the roll-off beside the design's own.
 
-``L`` is realised as a cascade of ``m`` first-order lags ``x_k' = w_r (x_(k-1) - x_k)``,
-``x_0 = v`` (the channel filter's output), lower bidiagonal, so its poles ``-w_r`` are exact.
+``L`` is realised as a cascade of ``m`` first-order lags ``x_k' = w_k (x_(k-1) - x_k)``,
+``x_0 = v`` (the channel filter's output), lower bidiagonal, so its poles ``-w_k`` are exact.
+The corners are distinct on purpose: ``m`` equal lags ``(w_r/(s + w_r))^m`` (the first
+version) form a Jordan block, and with one copy per channel the realised loop carried
+clusters of defective eigenvalues whose rounding radius (a Hoelder bound) exceeded their
+modulus, so the eigen test could not tell them from 0 (``--rolloff 2e4,2`` on
+``abe_beam_realistic``: 16 such eigenvalues, realised loop inconclusive).
 """
 
 from __future__ import annotations
@@ -62,14 +71,22 @@ class RollOff:
     def frequency_response(self, w: object) -> np.ndarray:
         """``L(j w)`` at angular frequencies ``w`` (rad/s)."""
         s = 1j * np.asarray(w, dtype=np.float64)
-        return (self.frequency / (s + self.frequency)) ** self.order
+        out = np.ones_like(s)
+        for wk in self.corners():
+            out = out * (wk / (s + wk))
+        return out
+
+    def corners(self) -> np.ndarray:
+        """The lag corners ``w_k`` (rad/s, ascending; module docstring)."""
+        k = np.arange(1, self.order + 1)
+        return self.frequency * 2.0 ** ((2 * k - self.order - 1) / 2)
 
     def state_space(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(A, B, C, D)`` of the lag cascade (``m`` states, ``D = 0``)."""
-        m, w = self.order, self.frequency
-        A = -w * np.eye(m) + w * np.eye(m, k=-1)
+        m, w = self.order, self.corners()
+        A = np.diag(-w) + np.diag(w[1:], k=-1)
         B = np.zeros((m, 1))
-        B[0, 0] = w
+        B[0, 0] = w[0]
         C = np.zeros((1, m))
         C[0, -1] = 1.0
         return A, B, C, np.zeros((1, 1))

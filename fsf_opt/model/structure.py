@@ -106,6 +106,22 @@ class Structure:
             object.__setattr__(self, attr, val)
         object.__setattr__(self, "_index", {lab: i for i, lab in enumerate(labels)})
 
+    def _evolve(self, **changes) -> Structure:
+        """A copy with ``changes`` applied **without** re-validation: only for fields that
+        are valid by construction (a new name; a damping matrix built symmetric and
+        positive semidefinite from checked ones).  Saves the symmetry and Cholesky checks
+        of ``N x N`` matrices (seconds at thousands of DOFs, issue 8)."""
+        new = object.__new__(Structure)
+        new.__dict__.update(self.__dict__)
+        for attr, val in changes.items():
+            if attr not in self.__dict__ or attr.startswith("_"):
+                raise TypeError(f"Structure has no field {attr!r}")
+            if isinstance(val, np.ndarray):
+                val = np.array(val, dtype=float)
+                val.setflags(write=False)
+            object.__setattr__(new, attr, val)
+        return new
+
     @property
     def n_dof(self) -> int:
         """Number of DOFs ``N``."""
