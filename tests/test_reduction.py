@@ -45,6 +45,46 @@ def test_check_catches_an_unstable_truncation(monkeypatch):
     assert d.ratio >= 1.0
 
 
+def test_sections_reduction_only_above_the_threshold():
+    """Loops up to SECTIONS_REDUCTION_STATES states polish on their own realisation; above
+    it on the screening one (the same object each time, so its LQR is solved once)."""
+    from fsf_opt.optimise.selection import SCREEN_SECTIONS, group_channels
+
+    p = load_problem("pad_chain:80")                   # 1144 realised-loop states
+    ch = group_channels(("m1",), ORDERS)
+    assert _reduction.polish_model(p, ch, None) is p
+    big = load_problem("pad_chain:140")                # 2004 states
+    red = _reduction.polish_model(big, ch, None)
+    assert red is not big and red.sections == SCREEN_SECTIONS
+    assert _reduction.polish_model(big, ch, None) is red
+
+
+def test_sections_reduction_is_checked_on_the_full_loop(monkeypatch):
+    """pad_chain:10 forced through the sections reduction: the reported J is the full
+    loop's (equal to `objective`), the gap is recorded, and J/J_lqr stays >= 1."""
+    from fsf_opt.fractional.design import Design
+    from fsf_opt.realised.evaluate import objective
+
+    p = load_problem("pad_chain:10")
+    monkeypatch.setattr(_reduction, "SECTIONS_REDUCTION_STATES", 50)
+    J_lqr = lqr_bound(p)
+    d = design_on_support(p, ("m1",), ORDERS, min_decay=0.0, min_ideal_margin=None,
+                          J_lqr=J_lqr)
+    red = d.reduction
+    assert red["sections_reduced"] == 3 and red["cut_rad_s"] is None
+    assert red["states_reduced"] < red["states_full"] == 164
+    assert red["modes_truncated"] == 0
+    design = Design(problem=p.name, method="nlp", channels=d.channels, gain=d.gain,
+                    base_order=Fraction(1, 2))
+    obj = objective(p, design)
+    assert d.J == pytest.approx(obj["J"], rel=1e-12)
+    assert d.ratio >= 1.0
+    assert red["full_polish"] or abs(red["ratio_gap"]) <= _reduction.GAP_RTOL
+    full = design_on_support(p, ("m1",), ORDERS, min_decay=0.0, min_ideal_margin=None,
+                             J_lqr=J_lqr, reduce=False)
+    assert d.ratio == pytest.approx(full.ratio, rel=2 * _reduction.GAP_RTOL)
+
+
 def test_check_on_full_flags_instability(monkeypatch):
     """A gain that destabilises the full loop is reported unstable with an infinite gap."""
     p = load_problem("two_dof")

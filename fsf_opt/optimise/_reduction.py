@@ -1,4 +1,10 @@
-"""The checked modal reduction of the polish (private; :mod:`fsf_opt.optimise.support`).
+"""The checked reductions of the polish (private; :mod:`fsf_opt.optimise.support`).
+
+Two reductions, either or both: the modal cut below, and, for realised loops of more than
+:data:`SECTIONS_REDUCTION_STATES` states, the screening realisation (fewer Oustaloup
+sections in the channel filters and in the plant's own viscoelastic filters,
+:func:`polish_model`; ``pad_chain:200``: 1006 instead of 2824 states).  Both are checked
+the same way.
 
 The polish NLP of :func:`fsf_opt.optimise.support.design_on_support` runs on the realised
 loop with the plant modes above ``REDUCTION_CUTOFF`` times the band's upper edge
@@ -19,15 +25,44 @@ from __future__ import annotations
 
 import numpy as np
 
-from fsf_opt.optimise.selection import SCREEN_MODE_CUTOFF, _kept_states, balanced_loop
+from fsf_opt.optimise.selection import (
+    SCREEN_MODE_CUTOFF,
+    SCREEN_SECTIONS,
+    _kept_states,
+    balanced_loop,
+    screening_problem,
+)
 
-__all__ = ["GAP_RTOL", "REDUCTION_CUTOFF", "check_on_full", "polish_on_full", "reduction_cut"]
+__all__ = ["GAP_RTOL", "REDUCTION_CUTOFF", "SECTIONS_REDUCTION_STATES", "check_on_full",
+           "polish_model", "polish_on_full", "reduction_cut"]
 
 #: Plant modes above this multiple of the band's upper edge are left out of the polish.
 REDUCTION_CUTOFF = SCREEN_MODE_CUTOFF
 #: Largest accepted figure-of-merit gap (:func:`check_on_full`); above it the polish is
 #: redone on the full model.
 GAP_RTOL = 1e-3
+#: Above this many realised-loop states (after the modal cut) the polish also runs on the
+#: screening realisation (:data:`~fsf_opt.optimise.selection.SCREEN_SECTIONS` Oustaloup
+#: sections for the channels *and* the plant's viscoelastic filters,
+#: :func:`screening_problem`), checked on the full loop like the modal cut.
+SECTIONS_REDUCTION_STATES = 1500
+
+def polish_model(problem, channels, cut: float | None):
+    """The problem the polish NLP runs on: ``problem`` itself, or its screening realisation
+    (:func:`screening_problem`) when the realised loop of ``channels`` would have more than
+    :data:`SECTIONS_REDUCTION_STATES` states after the modal cut ``cut``."""
+    from fsf_opt.realised.plant import realised_plant
+    from fsf_opt.realised.realisation import channel_filter
+
+    if problem.sections <= SCREEN_SECTIONS:
+        return problem
+    plant = realised_plant(problem)
+    keep = _kept_states(plant, plant.n, cut)
+    n = plant.n if keep is None else keep.size
+    n += sum(channel_filter(float(c.order), band=problem.band, sections=problem.sections,
+                            rolloff=getattr(problem, "rolloff", None)).n_states
+             for c in channels)
+    return screening_problem(problem) if n > SECTIONS_REDUCTION_STATES else problem
 
 
 def reduction_cut(problem, cutoff: float | None = REDUCTION_CUTOFF) -> float | None:
@@ -42,8 +77,9 @@ def reduction_cut(problem, cutoff: float | None = REDUCTION_CUTOFF) -> float | N
     return cut if _kept_states(plant, plant.n, cut) is not None else None
 
 
-def check_on_full(problem, channels, F: np.ndarray, J_reduced: float, *, cut: float,
-                  n_reduced: int, J_lqr: float, ratio_reduced: float | None = None) -> dict:
+def check_on_full(problem, channels, F: np.ndarray, J_reduced: float, *, cut: float | None,
+                  n_reduced: int, J_lqr: float, ratio_reduced: float | None = None,
+                  sections_reduced: int | None = None) -> dict:
     """The reduced-model gain ``F`` on the full realised loop: ``J`` with its error bound,
     stability, the gap ``J_full / J_reduced - 1`` (which includes the truncated modes'
     own share of ``J``) and the figure-of-merit gap ``(J_full / J_lqr) / (J_reduced /
@@ -54,15 +90,23 @@ def check_on_full(problem, channels, F: np.ndarray, J_reduced: float, *, cut: fl
     loop = realised_loop(problem, tuple(channels))
     cost = closed_loop_cost(loop.A, loop.B, loop.C, F, loop.Q, loop.R, loop.X0)
     J = float(cost.J)
-    return {"applied": True, "cut_rad_s": cut, "states_reduced": int(n_reduced),
+    return {"applied": True, "cut_rad_s": cut, "sections_reduced": sections_reduced,
+            "states_reduced": int(n_reduced),
             "states_full": int(loop.A.shape[0]),
-            "modes_truncated": int((loop.A.shape[0] - n_reduced) // 2),
+            "modes_truncated": _modes_above(loop.plant, cut),
             "J_reduced": float(J_reduced), "J_full": J, "J_full_error": float(cost.J_error),
             "gap": (J / J_reduced - 1.0) if np.isfinite(J) else np.inf,
             "ratio_full": J / J_lqr, "ratio_reduced": ratio_reduced,
             "ratio_gap": (J / J_lqr / ratio_reduced - 1.0) if ratio_reduced else None,
             "full_stable": bool(cost.stable),
             "full_max_real_eig": float(cost.max_real_eig), "full_polish": False}
+
+
+def _modes_above(plant, cut: float | None) -> int:
+    if cut is None:
+        return 0
+    N = plant.N
+    return int(np.sum(np.diag(plant.A[:N, N:2 * N]) > cut))
 
 
 def needs_full_polish(check: dict) -> bool:

@@ -43,8 +43,9 @@ Stages
    feedback stabilisation is NP-hard in general, so that is the heuristic's verdict,
    not a proof).
 
-OpenBLAS is limited to one thread for the whole call (see
-:func:`fsf_opt.optimise.selection.blas_threads`).
+OpenBLAS is limited to one thread from the selection on (see
+:func:`fsf_opt.optimise.selection.blas_threads`); the ``J_lqr`` CARE and the baseline
+before it use every thread.
 """
 
 from __future__ import annotations
@@ -190,11 +191,12 @@ def optimise_design(problem, *, budget: int | None = None, min_decay: float = 0.
     cands, ords, budget, decay, margin = _check_inputs(
         problem, budget, min_decay, min_ideal_margin, candidates, orders, progress)
     say = progress
+    # one large dense solve each: every BLAS thread (the sweeps below run one per thread)
+    J_lqr = timed_stage(say, "nlp: J_lqr (full-state LQR of the realised plant)",
+                        lambda: lqr_bound(problem))
+    baseline, base_info = timed_stage(say, "nlp: thesis transform baseline",
+                                      lambda: _baseline(problem))
     with blas_threads(1):
-        J_lqr = timed_stage(say, "nlp: J_lqr (full-state LQR of the realised plant)",
-                            lambda: lqr_bound(problem))
-        baseline, base_info = timed_stage(say, "nlp: thesis transform baseline",
-                                          lambda: _baseline(problem))
         stages: list = []
         shortlist, sel_info = _shortlist(problem, cands, ords, budget, decay, stages, say)
         main = _polish_shortlist(problem, shortlist, ords, budget, decay, margin, J_lqr,

@@ -183,6 +183,25 @@ def _truncated_lqr(problem, loop, keep: np.ndarray):
     return cost
 
 
+_SCREENING: dict[int, tuple] = {}
+
+
+def screening_problem(problem):
+    """``problem`` with :data:`~fsf_opt.optimise.selection.SCREEN_SECTIONS` sections (the
+    problem itself when it has no more), one object per problem so that its LQR (cached
+    per problem object) is solved once for the selection and every polish."""
+    if problem.sections <= SCREEN_SECTIONS:
+        return problem
+    hit = _SCREENING.get(id(problem))
+    if hit is not None and hit[0] is problem:
+        return hit[1]
+    screen = dataclasses.replace(problem, sections=SCREEN_SECTIONS)
+    if len(_SCREENING) >= 8:
+        _SCREENING.clear()
+    _SCREENING[id(problem)] = (problem, screen)
+    return screen
+
+
 def group_channels(dofs: Sequence[str], orders: Sequence) -> tuple[Channel, ...]:
     """Channels of the groups ``dofs``, DOF-major (``(d1, o1), (d1, o2), ...``)."""
     return tuple(Channel(d, o) for d in dofs for o in orders)
@@ -255,9 +274,7 @@ def select_dofs(problem, candidates: Sequence[str], orders: Sequence, budget: in
 
     t0 = time.perf_counter()
     k = len(orders)
-    screen = problem
-    if problem.sections > SCREEN_SECTIONS:
-        screen = dataclasses.replace(problem, sections=SCREEN_SECTIONS)
+    screen = screening_problem(problem)
     active = list(candidates)
     cut = SCREEN_MODE_CUTOFF * float(problem.band[1])
     loop = balanced_loop(screen, group_channels(active, orders), max_frequency=cut)

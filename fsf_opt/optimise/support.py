@@ -101,8 +101,10 @@ def design_on_support(problem, dofs: Sequence[str], orders: Sequence[Fraction], 
     stages 2-3).
 
     With ``reduce`` (default) the NLP runs on the loop with the plant modes above
-    :data:`fsf_opt.optimise._reduction.REDUCTION_CUTOFF` times the band edge truncated,
-    and its gain is checked (and if need be re-polished) on the full loop
+    :data:`fsf_opt.optimise._reduction.REDUCTION_CUTOFF` times the band edge truncated
+    (and, above :data:`~fsf_opt.optimise._reduction.SECTIONS_REDUCTION_STATES` states, on
+    the screening realisation), and its gain is checked (and if need be re-polished) on
+    the full loop
     (:mod:`fsf_opt.optimise._reduction`); ``J``, ``ratio`` and ``max_real_eig`` are
     always the full loop's, the check is in ``SupportDesign.reduction``.
 
@@ -112,15 +114,16 @@ def design_on_support(problem, dofs: Sequence[str], orders: Sequence[Fraction], 
         IPOPT failure (status in the message, ``exc.result``), no stabilising gain, or
         an ideal-loop margin that cannot be reached.
     """
-    from fsf_opt.optimise._reduction import reduction_cut
+    from fsf_opt.optimise._reduction import polish_model, reduction_cut
 
     dofs = tuple(dofs)
     channels = group_channels(dofs, orders)
     cut = reduction_cut(problem) if reduce else None
-    loop = balanced_loop(problem, channels, max_frequency=cut)
+    model = polish_model(problem, channels, cut) if reduce else problem
+    loop = balanced_loop(model, channels, max_frequency=cut)
     F0 = _baseline_start(baseline, channels, loop.mask)
     opts = POLISH_IPOPT if max_iter is None else dict(POLISH_IPOPT, max_iter=max_iter)
-    solve = _solver(loop, min_decay, say, label, J_lqr, max_homotopy_steps)
+    solve = _solver(loop, min_decay, say, label, max_homotopy_steps)
     stages: list = []
     res = solve(F0, opts, None, "")
     init = "baseline" if res.initialisation == "F0" else res.initialisation
@@ -143,10 +146,11 @@ def design_on_support(problem, dofs: Sequence[str], orders: Sequence[Fraction], 
         stages.append(_stage(f"{label} with ideal margin >= {target:.1e} rad", res, "polish"))
         F = np.array(res.F)
     reduction = None
-    if cut is not None and res.success:
-        F, res, reduction = _checked(problem, channels, F, res, cut, loop.A.shape[0], J_lqr,
-                                     con, opts, min_decay, say, label, stages,
-                                     max_homotopy_steps)
+    if (cut is not None or model is not problem) and res.success:
+        sections = model.sections if model is not problem else None
+        F, res, reduction = _checked(problem, channels, F, res, (cut, sections),
+                                     loop.A.shape[0], J_lqr, con, opts, min_decay, say, label,
+                                     stages, max_homotopy_steps)
     margin = ideal.margin(F)
     if con is None and reduction is not None and not margin > required:
         _raise_unless(False, f"nlp {where}: the full-model polish left the ideal loop with "
@@ -173,31 +177,36 @@ def _raise_unless(ok: bool, message: str, res) -> None:
         raise err
 
 
-def _solver(loop, min_decay, say, label, J_lqr, max_homotopy_steps):
-    """``solve(F0, options, constraint, suffix)``: the polish NLP on ``loop``."""
+def _solver(loop, min_decay, say, label, max_homotopy_steps):
+    """``solve(F0, options, constraint, suffix)``: the polish NLP on ``loop`` (progress
+    ratios against the loop's own ``J_lqr``: a reduced model's ``J`` is below the full one's)."""
     from fsf_opt.optimise.nlp import design_output_feedback
 
     def solve(F0, options, constraint, suffix):
         return design_output_feedback(
             loop.A, loop.B, loop.C, **loop.kwargs(), F0=F0, min_decay=min_decay,
             constraint=constraint, solver_options=options,
-            progress=_iteration_progress(say, label + suffix, J_lqr),
+            progress=_iteration_progress(say, label + suffix, loop.lqr.J),
             raise_on_failure=False, max_homotopy_steps=max_homotopy_steps)
     return solve
 
 
-def _checked(problem, channels, F, res, cut, n_reduced, J_lqr, con, opts, min_decay, say,
+def _checked(problem, channels, F, res, reduced, n_reduced, J_lqr, con, opts, min_decay, say,
              label, stages, max_homotopy_steps):
     """The full-model check of a reduced-model gain, and the full polish if it fails
-    (:mod:`fsf_opt.optimise._reduction`); ``(F, res, reduction_info)``."""
+    (:mod:`fsf_opt.optimise._reduction`); ``reduced = (cut, sections)`` (either ``None``
+    when not reduced); ``(F, res, reduction_info)``."""
     from fsf_opt.optimise._reduction import check_on_full, needs_full_polish, polish_on_full
 
+    cut, sections = reduced
     check = check_on_full(problem, channels, F, float(res.J), cut=cut, n_reduced=n_reduced,
-                          J_lqr=J_lqr, ratio_reduced=float(res.ratio))
+                          J_lqr=J_lqr, ratio_reduced=float(res.ratio),
+                          sections_reduced=sections)
     check["J_final"], check["max_real_eig_final"] = check["J_full"], check["full_max_real_eig"]
     if say:
+        how = "" if sections is None else f", {sections} sections"
         say(f"nlp {label}: reduced model ({check['states_reduced']} of "
-            f"{check['states_full']} states): full-model J/J_lqr = {check['ratio_full']:.8f}, "
+            f"{check['states_full']} states{how}): full-model J/J_lqr = {check['ratio_full']:.8f}, "
             f"J/J_lqr gap {check['ratio_gap']:.2e}, full loop "
             f"{'stable' if check['full_stable'] else 'UNSTABLE'}")
     if not needs_full_polish(check):

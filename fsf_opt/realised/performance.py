@@ -61,6 +61,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fsf_opt._errors import InputError, SolverError
+from fsf_opt._linalg import digest
 from fsf_opt._linalg import real_schur as _schur
 from fsf_opt._validate import (
     as_matrix,
@@ -336,6 +337,31 @@ def closed_loop_cost(A: object, B: object, C: object, F: object, Q: object, R: o
         raise InputError(f"`stability_rtol` must be finite and >= 0; got {stability_rtol!r}")
     if not index_rtol > 0:
         raise InputError(f"`index_rtol` must be positive; got {index_rtol!r}")
+    key = None
+    if A.shape[0] >= _REMEMBER_FROM_STATES:   # the same large loop is often asked twice
+        key = digest(A, B, C, F, Q, R, X0) + repr((gradient, stability_rtol,
+                                                    index_rtol)).encode()
+        hit = _COST_CACHE.get(key)
+        if hit is not None:
+            return hit
+    cost = _cost(A, B, C, F, Q, R, X0, gradient, stability_rtol, index_rtol)
+    if key is not None:
+        if len(_COST_CACHE) >= _COST_CACHE_SIZE:
+            _COST_CACHE.clear()
+        _COST_CACHE[key] = cost
+    return cost
+
+
+#: :func:`closed_loop_cost` remembers its results from this many states on (a 2824-state
+#: index takes 30 s; the polish's full-model check and the design's objective are the same
+#: solve), keyed by a digest of every input.
+_REMEMBER_FROM_STATES = 500
+_COST_CACHE: dict[bytes, ClosedLoopCost] = {}
+_COST_CACHE_SIZE = 2
+
+
+def _cost(A, B, C, F, Q, R, X0, gradient, stability_rtol, index_rtol) -> ClosedLoopCost:
+    """The body of :func:`closed_loop_cost` on validated inputs."""
     ev = _evaluate(A, B, C, F, Q, R, X0, gradient=gradient, rtol=stability_rtol,
                    accurate=True, index_rtol=index_rtol)
     if not ev.stable:
