@@ -48,6 +48,7 @@ from scipy.sparse.csgraph import connected_components
 from ._affine_loop import AffineLoop
 from ._box_bound import BoxBound, box_bound
 from ._box_groups import group_isolations
+from ._box_hybrid import HybridCover, default_max_radius, set_extent
 from ._box_taylor import taylor_bound
 
 _T_GRID = np.array([1.0, 0.3, 0.1, 0.03, 0.01, 3e-3, 1e-3, 3e-4, 1e-4, 1e-5, 1e-6])
@@ -81,6 +82,11 @@ def _sets_in_region(b: BoxBound, rho, theta: float) -> np.ndarray:
     return ok
 
 
+def _sets_in_disk(b: BoxBound, rho, radius: float) -> np.ndarray:
+    """Whether each set lies in the open disk ``|z| < radius``."""
+    return set_extent(b, rho) < radius
+
+
 @dataclass
 class BoxAnalysis:
     """Disks of one box: components, plain and isolated radii (independent of ``theta``)."""
@@ -92,13 +98,17 @@ class BoxAnalysis:
     iso_ok: np.ndarray  # per component: every member isolated and pairwise disjoint
     groups: list = field(default_factory=list)  # verification._box_groups.GroupIsolation
 
-    def passes(self, theta: float) -> tuple[bool, np.ndarray]:
-        """``(proved, failing sets)`` for the region ``|arg| >= theta``."""
+    def passes(self, theta: float, radius: float = 0.0) -> tuple[bool, np.ndarray]:
+        """``(proved, failing sets)`` for the region ``|arg| >= theta``, or, with
+        ``radius > 0``, for its union with the open disk ``|z| < radius`` (a set counts
+        if it lies in either: :mod:`verification._box_hybrid`)."""
         b = self.bound
         if not b.ok:
             return False, np.ones(b.lam.size, bool)
-        p_ok = _sets_in_region(b, self.plain + b.zdiag, theta)
-        i_ok = _sets_in_region(b, self.iso + b.zdiag, theta)
+        inside = lambda rho: _sets_in_region(b, rho, theta) | (  # noqa: E731
+            _sets_in_disk(b, rho, radius) if radius > 0 else False)
+        p_ok = inside(self.plain + b.zdiag)
+        i_ok = inside(self.iso + b.zdiag)
         ncomp = int(self.labels.max()) + 1 if self.labels.size else 0
         comp_plain = np.ones(ncomp, bool)
         comp_iso = self.iso_ok.copy()
@@ -107,7 +117,7 @@ class BoxAnalysis:
         comp = comp_plain | comp_iso
         for gi in self.groups:
             if (gi.comp_ok & ~comp).any():
-                g_ok = _sets_in_region(b, gi.rad + b.zdiag, theta)
+                g_ok = inside(gi.rad + b.zdiag)
                 comp_g = gi.comp_ok.copy()
                 np.logical_and.at(comp_g, self.labels, g_ok)
                 comp |= comp_g
@@ -192,11 +202,12 @@ class BoxResult:
     reason: str = ""
     proved_boxes: int = 0   # sub-boxes proved (the others were split or are left)
     proved_fraction: float = 0.0  # share of the box volume covered by proved sub-boxes
+    hybrid: dict | None = None  # HybridCover.stats when prove_box(hybrid=True)
 
 
 def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
-              max_boxes: int = 400, max_cpu: float = 60.0, second_order: bool = True
-              ) -> BoxResult:
+              max_boxes: int = 400, max_cpu: float = 60.0, second_order: bool = True,
+              hybrid: bool = False) -> BoxResult:
     """Prove ``|arg lambda(A(q))| >= theta`` for every ``q`` in ``[lo, hi]`` by branch and
     bound (module docstring); unproved sub-boxes are returned when the budget runs out.
 
@@ -204,20 +215,23 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
     taylor_bound` (second-order centres, decoupled radii) and falls back to the first-
     order :func:`verification._box_bound.box_bound` when that one proves the box (tried
     only when fewer than half of the second-order sets fail: the first-order radii are
-    larger).  The choice of split axis and of the fallback affect speed, not soundness."""
+    larger).  The choice of split axis and of the fallback affect speed, not soundness.
+
+    ``hybrid``: a sub-box that fails may still be proved by :mod:`verification.
+    _box_hybrid` (its sets in ``Omega`` or in a disk about 0, plus a frequency-domain
+    segment proof); the result then counts those sub-boxes and segment cells."""
     t0 = time.process_time()
-    queue = deque([(np.asarray(lo, float), np.asarray(hi, float))])
-    done, min_angle, n_ok, frac = 0, np.inf, 0, 0.0
-    span = np.asarray(hi, float) - np.asarray(lo, float)
-    span = np.where(span > 0, span, 1.0)
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    cover = HybridCover(loop, lo, hi, theta, max_radius=default_max_radius(loop, lo, hi)
+                        ) if hybrid else None
+    queue = deque([(lo, hi)])
+    done, min_angle, plain = 0, np.inf, []
     while queue:
         if done >= max_boxes or time.process_time() - t0 > max_cpu:
             why = (f"budget of {max_boxes} boxes" if done >= max_boxes
                    else f"budget of {max_cpu:g} CPU s")
-            return BoxResult(False, theta, done, list(queue), min_angle,
-                             time.process_time() - t0, f"{why} used up; {len(queue)} "
-                             f"sub-box(es) remain unproved ({100 * frac:.3g} % of the box "
-                             "volume proved)", n_ok, frac)
+            return _result(loop, theta, lo, hi, done, plain, cover, list(queue), min_angle,
+                           t0, f"{why} used up")
         blo, bhi = queue.popleft()
         done += 1
         an, ok, fail = _try_box(taylor_bound(loop, blo, bhi) if second_order
@@ -229,20 +243,51 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
         if ok:   # the least proved angle, to 1e-6 rad (a lower bound: reported only)
             min_angle = min(min_angle, proved_angle(an, lo=theta, hi=min(np.pi, theta + 0.1),
                                                     tol=1e-6))
-            n_ok += 1
-            frac += float(np.prod(np.where(bhi > blo, (bhi - blo) / span, 1.0)))
+            plain.append((blo, bhi))
+            continue
+        if cover is not None and cover.prove(an, blo, bhi, t0 + max_cpu):
+            min_angle = min(min_angle, theta)
             continue
         k = _split_axis(an.bound, fail, blo, bhi, theta)
         if k < 0:
-            return BoxResult(False, theta, done, [(blo, bhi), *queue], min_angle,
-                             time.process_time() - t0, "a sub-box cannot be split further",
-                             n_ok, frac)
+            return _result(loop, theta, lo, hi, done, plain, cover, [(blo, bhi), *queue],
+                           min_angle, t0, "a sub-box cannot be split further")
         mid = 0.5 * (blo[k] + bhi[k])
         a_hi, b_lo = bhi.copy(), blo.copy()
         a_hi[k], b_lo[k] = mid, mid
         queue.extend([(blo, a_hi), (b_lo, bhi)])
-    return BoxResult(True, theta, done, [], min_angle, time.process_time() - t0,
-                     f"proved on {n_ok} sub-box(es) ({done} analysed)", n_ok, 1.0)
+    return _result(loop, theta, lo, hi, done, plain, cover, [], min_angle, t0, "")
+
+
+def _result(loop, theta, lo, hi, done, plain, cover, remaining, min_angle, t0, why
+            ) -> BoxResult:
+    """The :class:`BoxResult`; hybrid sub-boxes are settled first
+    (:meth:`verification._box_hybrid.HybridCover.settle`)."""
+    span = np.where(hi > lo, hi - lo, 1.0)
+    vol = lambda b: float(np.prod(np.where(b[1] > b[0], (b[1] - b[0]) / span, 1.0)))  # noqa
+    proved = list(plain)
+    if cover is not None:
+        left = cover.settle(plain, lambda q: _anchor(loop, q, theta))
+        ids = {id(b) for b in left}
+        proved += [b for b in cover.pending if id(b) not in ids]
+        remaining = remaining + left
+        if left:
+            why = why or "an anchor point failed"
+    frac = sum(vol(b) for b in proved) if remaining else 1.0
+    stats = None if cover is None else dict(cover.stats)
+    if not remaining:
+        return BoxResult(True, theta, done, [], min_angle, time.process_time() - t0,
+                         f"proved on {len(proved)} sub-box(es) ({done} analysed)",
+                         len(proved), 1.0, stats)
+    return BoxResult(False, theta, done, remaining, min_angle, time.process_time() - t0,
+                     f"{why}; {len(remaining)} sub-box(es) remain unproved "
+                     f"({100 * frac:.3g} % of the box volume proved)", len(proved), frac,
+                     stats)
+
+
+def _anchor(loop: AffineLoop, q: np.ndarray, theta: float) -> bool:
+    """Every eigenvalue of ``A(q)`` in ``|arg| >= theta`` (the box proof at one point)."""
+    return _try_box(taylor_bound(loop, q, q), theta)[1]
 
 
 def gap_scaling(b: BoxBound, theta: float) -> np.ndarray:
