@@ -234,19 +234,21 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
                            t0, f"{why} used up")
         blo, bhi = queue.popleft()
         done += 1
+        hyb = None if cover is None else (
+            lambda a, b=(blo, bhi): cover.prove(a, *b, t0 + max_cpu))  # noqa: B023
         an, ok, fail = _try_box(taylor_bound(loop, blo, bhi) if second_order
-                                else box_bound(loop, blo, bhi), theta)
+                                else box_bound(loop, blo, bhi), theta, hyb)
         if not ok and second_order and (not an.bound.ok or fail.mean() < 0.5):
             an1, ok1, fail1 = _try_box(box_bound(loop, blo, bhi), theta)
             if ok1:
                 an, ok, fail = an1, ok1, fail1
+        if ok and fail is None:   # proved by the hybrid proof (sets in Omega u D_R)
+            min_angle = min(min_angle, theta)
+            continue
         if ok:   # the least proved angle, to 1e-6 rad (a lower bound: reported only)
             min_angle = min(min_angle, proved_angle(an, lo=theta, hi=min(np.pi, theta + 0.1),
                                                     tol=1e-6))
             plain.append((blo, bhi))
-            continue
-        if cover is not None and cover.prove(an, blo, bhi, t0 + max_cpu):
-            min_angle = min(min_angle, theta)
             continue
         k = _split_axis(an.bound, fail, blo, bhi, theta)
         if k < 0:
@@ -311,19 +313,26 @@ def gap_scaling(b: BoxBound, theta: float) -> np.ndarray:
     return perron_scaling(b.off / g[:, None])
 
 
-def _try_box(bound: BoxBound, theta: float) -> tuple[BoxAnalysis, bool, np.ndarray]:
+def _try_box(bound: BoxBound, theta: float, hybrid=None
+             ) -> tuple[BoxAnalysis, bool, np.ndarray | None]:
     """Analyse ``bound`` plainly, under the Perron scaling and under the gap scaling;
-    the first that proves the box, else the one with the fewest failing sets."""
+    the first that proves the box, else the one with the fewest failing sets.  With
+    ``hybrid`` (``analysis -> bool``, :meth:`verification._box_hybrid.HybridCover.prove`)
+    each failing analysis is offered to it first; ``(an, True, None)`` if it proves."""
     an = analyse_box(bound)
     ok, fail = an.passes(theta)
     if not bound.ok:
         return an, ok, fail
+    if not ok and hybrid is not None and hybrid(an):
+        return an, True, None
     for scale in (perron_scaling, lambda b: gap_scaling(b, theta)):
         if ok:
             break
         an2 = analyse_box(bound, scale(bound) if scale is not perron_scaling
                           else perron_scaling(bound.off))
         ok2, fail2 = an2.passes(theta)
+        if not ok2 and hybrid is not None and hybrid(an2):
+            return an2, True, None
         if ok2 or fail2.sum() < fail.sum():
             an, ok, fail = an2, ok2, fail2
     return an, ok, fail

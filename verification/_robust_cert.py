@@ -3,7 +3,10 @@
 For each loop (ideal, realised; and the same on the truth model) the verdict is
 
 * **robust** -- proved over the whole box (:func:`verification._robust_box.prove_box`)
-  that every eigenvalue lies in the stable region *with* the damping floor;
+  that every eigenvalue lies in the stable region *with* the damping floor; sub-boxes
+  the eigenvalue box proof leaves with sets only near the origin are completed by the
+  frequency-domain segment proof of :mod:`verification._box_hybrid` (``method`` says
+  which decided the loop; both run within the loop's one CPU budget);
 * **marginal** -- proved robustly stable, but the floor is not met everywhere (a point
   below it was found) or could not be proved;
 * **not robust** -- a parameter point where the exact eigen test (Matignon 1996) finds
@@ -63,7 +66,14 @@ def loop_verdict(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, names: tuple,
             return out
     target = theta_f if wc.margin_rad + theta0 >= theta_f else theta0
     res = prove_box(loop, lo, hi, target, max_boxes=max_boxes,
-                    max_cpu=max(1.0, max_cpu - (time.process_time() - t0)))
+                    max_cpu=max(1.0, max_cpu - (time.process_time() - t0)), hybrid=True)
+    hyb = res.hybrid or {}
+    method = (f"eigenvalue box proof with a frequency-domain segment proof on "
+              f"{hyb['boxes']} sub-box(es) (|s| <= {hyb['radius']:.4g}, "
+              f"{hyb['cells']} pencil cells)" if hyb.get("boxes")
+              else "eigenvalue box proof")
+    out.update(method=method, freq_boxes=hyb.get("boxes", 0),
+               freq_cells=hyb.get("cells", 0), freq_radius=hyb.get("radius", 0.0))
     out.update(boxes=res.boxes, boxes_proved=res.proved_boxes,
                proved_fraction=res.proved_fraction,
                proved_damping=_damping_of(res.min_angle, loop.kind, loop.order)
@@ -74,13 +84,14 @@ def loop_verdict(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, names: tuple,
                n_remaining=len(res.remaining))
     if res.proved:
         verdict = "robust" if target == theta_f else "marginal"
-        why = (f"proved on {res.proved_boxes} sub-box(es): every pole damped at least "
+        why = (f"{method}, proved on {res.proved_boxes} sub-box(es): every pole damped "
+               f"at least "
                f"{out['proved_damping']:.3g}" + ("" if verdict == "robust" else
                 f"; below the floor {floor:.3g} at {_point_text(point)} "
                 f"(damping {out['worst_damping']:.3g})"))
     else:
         verdict = "inconclusive"
-        why = res.reason
+        why = f"{method}: {res.reason}"
     out.update(verdict=verdict, reason=why, cpu_s=time.process_time() - t0)
     return out
 
