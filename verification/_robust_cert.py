@@ -5,8 +5,9 @@ For each loop (ideal, realised; and the same on the truth model) the verdict is
 * **robust** -- proved over the whole box (:func:`verification._robust_box.prove_box`)
   that every eigenvalue lies in the stable region *with* the damping floor; sub-boxes
   the eigenvalue box proof leaves with sets only near the origin are completed by the
-  frequency-domain segment proof of :mod:`verification._box_hybrid` (``method`` says
-  which decided the loop; both run within the loop's one CPU budget);
+  frequency-domain segment proof of :mod:`verification._box_hybrid` on the realised
+  loops (``method`` says which decided the loop; both run within the loop's one CPU
+  budget; the ideal loops keep the eigenvalue box proof alone);
 * **marginal** -- proved robustly stable, but the floor is not met everywhere (a point
   below it was found) or could not be proved;
 * **not robust** -- a parameter point where the exact eigen test (Matignon 1996) finds
@@ -66,7 +67,8 @@ def loop_verdict(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, names: tuple,
             return out
     target = theta_f if wc.margin_rad + theta0 >= theta_f else theta0
     res = prove_box(loop, lo, hi, target, max_boxes=max_boxes,
-                    max_cpu=max(1.0, max_cpu - (time.process_time() - t0)), hybrid=True)
+                    max_cpu=max(1.0, max_cpu - (time.process_time() - t0)),
+                    hybrid=loop.kind == "realised")
     hyb = res.hybrid or {}
     method = (f"eigenvalue box proof with a frequency-domain segment proof on "
               f"{hyb['boxes']} sub-box(es) (|s| <= {hyb['radius']:.4g}, "
