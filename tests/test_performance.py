@@ -251,9 +251,9 @@ def test_lqr_input_errors():
 
 
 def test_large_index_is_remembered_not_solved_twice(monkeypatch):
-    """From _REMEMBER_FROM_STATES states the same inputs return the same result object (the
-    polish's full-model check and the design's objective are one solve); any change of the
-    gain is a new solve."""
+    """With ``remember`` and from _REMEMBER_FROM_STATES states the same inputs return the
+    same result (the polish's full-model check and the design's objective are one solve);
+    any change of the gain is a new solve."""
     from fsf_opt.realised import performance as perf
 
     monkeypatch.setattr(perf, "_REMEMBER_FROM_STATES", 20)
@@ -262,10 +262,13 @@ def test_large_index_is_remembered_not_solved_twice(monkeypatch):
     n = 24
     A = -2.0 * np.eye(n) + 0.2 * rng.standard_normal((n, n)) / np.sqrt(n)
     B, C = rng.standard_normal((n, 1)), rng.standard_normal((2, n))
-    a = perf.closed_loop_cost(A, B, C, np.zeros((1, 2)), np.eye(n), 1.0, np.eye(n))
-    assert perf.closed_loop_cost(A, B, C, np.zeros((1, 2)), np.eye(n), 1.0, np.eye(n)) is a
-    b = perf.closed_loop_cost(A, B, C, np.full((1, 2), 1e-3), np.eye(n), 1.0, np.eye(n))
+    args = (A, B, C, np.zeros((1, 2)), np.eye(n), 1.0, np.eye(n))
+    a = perf.closed_loop_cost(*args, remember=True)
+    assert perf.closed_loop_cost(*args, remember=True) is a and a.P is None
+    plain = perf.closed_loop_cost(*args)              # not asked to remember: solved
+    assert plain is not a and plain.P is not None and plain.J == a.J
+    b = perf.closed_loop_cost(A, B, C, np.full((1, 2), 1e-3), np.eye(n), 1.0, np.eye(n),
+                              remember=True)
     assert b is not a and b.J != a.J
-    g = perf.closed_loop_cost(A, B, C, np.zeros((1, 2)), np.eye(n), 1.0, np.eye(n),
-                              gradient=True)
+    g = perf.closed_loop_cost(*args, gradient=True, remember=True)
     assert g is not a and g.gradient is not None

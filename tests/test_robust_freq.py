@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -118,23 +119,34 @@ def _least_damping(loop, q) -> float:
     return float(np.min(-ev.real / np.maximum(np.abs(ev), 1e-300)))
 
 
-@pytest.mark.parametrize("seed", range(10))
-def test_hybrid_never_robust_below_the_floor(monkeypatch, seed):
+@functools.lru_cache(maxsize=1)
+def _crossing_cases(k: int = 10) -> tuple:
+    """The first ``k`` seeds whose random loop is above the floor at 0 and crosses it
+    along a random direction (so no test case is skipped): ``(loop, d, ts, cross)``."""
+    cases = []
+    for seed in range(500):
+        rng = np.random.default_rng(seed)
+        loop = _random_loop(rng)
+        if _least_damping(loop, [0.0, 0.0]) <= 0.002:
+            continue
+        d = rng.normal(size=2)
+        d /= np.linalg.norm(d)
+        ts = np.linspace(0.0, 3.0, 301)
+        z = np.array([_least_damping(loop, t * d) for t in ts])
+        cross = np.flatnonzero(z < 0.001)
+        if cross.size:
+            cases.append((loop, d, ts, cross))
+        if len(cases) == k:
+            return tuple(cases)
+    raise AssertionError(f"only {len(cases)} crossing cases in 500 seeds")
+
+
+@pytest.mark.parametrize("case", range(10))
+def test_hybrid_never_robust_below_the_floor(monkeypatch, case):
     """The hybrid is offered every failing sub-box (no radius cap); a box whose far corner
     sits just beyond the floor along the diagonal must never be proved."""
     monkeypatch.setattr(_robust_box, "default_max_radius", lambda *a: np.inf)
-    rng = np.random.default_rng(seed)
-    loop = _random_loop(rng)
-    zetas = [_least_damping(loop, [0.0, 0.0])]
-    if zetas[0] <= 0.002:
-        pytest.skip("nominal loop below the floor")
-    d = rng.normal(size=2)
-    d /= np.linalg.norm(d)
-    ts = np.linspace(0.0, 3.0, 301)
-    z = np.array([_least_damping(loop, t * d) for t in ts])
-    cross = np.flatnonzero(z < 0.001)
-    if cross.size == 0:
-        pytest.skip("no crossing along the diagonal")
+    loop, d, ts, cross = _crossing_cases()[case]
     t_far = ts[cross[0]] * 1.002            # just beyond the floor crossing
     ends = np.sort(np.stack([np.zeros(2), t_far * d]), axis=0)
     lo, hi = ends[0] - 1e-9, ends[1] + 1e-9

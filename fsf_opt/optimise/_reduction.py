@@ -88,7 +88,8 @@ def check_on_full(problem, channels, F: np.ndarray, J_reduced: float, *, cut: fl
     from fsf_opt.realised.performance import closed_loop_cost
 
     loop = realised_loop(problem, tuple(channels))
-    cost = closed_loop_cost(loop.A, loop.B, loop.C, F, loop.Q, loop.R, loop.X0)
+    cost = closed_loop_cost(loop.A, loop.B, loop.C, F, loop.Q, loop.R, loop.X0,
+                            remember=True)   # the design's objective asks again
     J = float(cost.J)
     return {"applied": True, "cut_rad_s": cut, "sections_reduced": sections_reduced,
             "states_reduced": int(n_reduced),

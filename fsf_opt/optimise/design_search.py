@@ -44,8 +44,8 @@ Stages
    not a proof).
 
 OpenBLAS is limited to one thread from the selection on (see
-:func:`fsf_opt.optimise.selection.blas_threads`); the ``J_lqr`` CARE and the baseline
-before it use every thread.
+:func:`fsf_opt.optimise.selection.blas_threads`); on large plants the ``J_lqr`` CARE and
+the baseline before it use every thread (:func:`~fsf_opt.optimise.selection.wide_blas`).
 """
 
 from __future__ import annotations
@@ -66,7 +66,12 @@ from fsf_opt.model.orders import base_denominator, format_order, parse_order
 from fsf_opt.optimise._prescreen import PRESCREEN_ABOVE, PRESCREEN_KEEP, prescreen
 from fsf_opt.optimise._shortlist import polish_shortlist
 from fsf_opt.optimise.ideal_margin import STABILITY_FLOOR, IdealLoop
-from fsf_opt.optimise.selection import SCREEN_MODE_CUTOFF, blas_threads, select_dofs
+from fsf_opt.optimise.selection import (
+    SCREEN_MODE_CUTOFF,
+    blas_threads,
+    select_dofs,
+    wide_blas,
+)
 from fsf_opt.optimise.support import (
     AUTO_IDEAL_MARGIN,
     SupportDesign,
@@ -191,11 +196,11 @@ def optimise_design(problem, *, budget: int | None = None, min_decay: float = 0.
     cands, ords, budget, decay, margin = _check_inputs(
         problem, budget, min_decay, min_ideal_margin, candidates, orders, progress)
     say = progress
-    # one large dense solve each: every BLAS thread (the sweeps below run one per thread)
-    J_lqr = timed_stage(say, "nlp: J_lqr (full-state LQR of the realised plant)",
-                        lambda: lqr_bound(problem))
-    baseline, base_info = timed_stage(say, "nlp: thesis transform baseline",
-                                      lambda: _baseline(problem))
+    with wide_blas(problem):  # serial large dense solves (the sweeps below are threaded)
+        J_lqr = timed_stage(say, "nlp: J_lqr (full-state LQR of the realised plant)",
+                            lambda: lqr_bound(problem))
+        baseline, base_info = timed_stage(say, "nlp: thesis transform baseline",
+                                          lambda: _baseline(problem))
     with blas_threads(1):
         stages: list = []
         shortlist, sel_info = _shortlist(problem, cands, ords, budget, decay, stages, say)

@@ -153,7 +153,8 @@ def objective(problem: Problem, design: Design) -> dict:
     from fsf_opt.realised.performance import closed_loop_cost
 
     loop = realised_loop(problem, design.channels)
-    cost = closed_loop_cost(loop.A, loop.B, loop.C, design.gain, loop.Q, loop.R, loop.X0)
+    cost = closed_loop_cost(loop.A, loop.B, loop.C, design.gain, loop.Q, loop.R, loop.X0,
+                            remember=True)
     J_lqr, J_lqr_error = lqr_bound(problem), lqr_bound_error(problem)
     if cost.stable and cost.J + cost.J_error < J_lqr - J_lqr_error:
         raise SolverError(f"J = {cost.J:.10g} +- {cost.J_error:.1e} is below J_lqr = "

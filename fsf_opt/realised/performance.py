@@ -56,6 +56,7 @@ References
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -293,7 +294,7 @@ class ClosedLoopCost:
 def closed_loop_cost(A: object, B: object, C: object, F: object, Q: object, R: object,
                      X0: object, *, gradient: bool = False,
                      stability_rtol: float = STABILITY_RTOL,
-                     index_rtol: float = INDEX_RTOL) -> ClosedLoopCost:
+                     index_rtol: float = INDEX_RTOL, remember: bool = False) -> ClosedLoopCost:
     """Index ``J = trace(P X0)`` of ``u = -F y``, ``y = C x``, and optionally ``dJ/dF``.
 
     Parameters
@@ -316,6 +317,11 @@ def closed_loop_cost(A: object, B: object, C: object, F: object, Q: object, R: o
         Relative stability margin (module docstring).
     index_rtol : float
         Largest accepted relative error bound of ``J`` (module docstring).
+    remember : bool
+        Keep the result (from :data:`_REMEMBER_FROM_STATES` states on, keyed by a digest
+        of every input) and return it for the same inputs without solving again (a
+        2824-state index takes 30 s; a design's full-model check and its objective are
+        the same solve).  The remembered result has ``P = A_cl = None``.
 
     Returns
     -------
@@ -338,7 +344,7 @@ def closed_loop_cost(A: object, B: object, C: object, F: object, Q: object, R: o
     if not index_rtol > 0:
         raise InputError(f"`index_rtol` must be positive; got {index_rtol!r}")
     key = None
-    if A.shape[0] >= _REMEMBER_FROM_STATES:   # the same large loop is often asked twice
+    if remember and A.shape[0] >= _REMEMBER_FROM_STATES:
         key = digest(A, B, C, F, Q, R, X0) + repr((gradient, stability_rtol,
                                                     index_rtol)).encode()
         hit = _COST_CACHE.get(key)
@@ -346,18 +352,17 @@ def closed_loop_cost(A: object, B: object, C: object, F: object, Q: object, R: o
             return hit
     cost = _cost(A, B, C, F, Q, R, X0, gradient, stability_rtol, index_rtol)
     if key is not None:
+        cost = dataclasses.replace(cost, P=None, A_cl=None)  # scalars only: small to keep
         if len(_COST_CACHE) >= _COST_CACHE_SIZE:
-            _COST_CACHE.clear()
+            _COST_CACHE.pop(next(iter(_COST_CACHE)))
         _COST_CACHE[key] = cost
     return cost
 
 
-#: :func:`closed_loop_cost` remembers its results from this many states on (a 2824-state
-#: index takes 30 s; the polish's full-model check and the design's objective are the same
-#: solve), keyed by a digest of every input.
+#: ``closed_loop_cost(..., remember=True)`` keeps results from this many states on.
 _REMEMBER_FROM_STATES = 500
 _COST_CACHE: dict[bytes, ClosedLoopCost] = {}
-_COST_CACHE_SIZE = 2
+_COST_CACHE_SIZE = 32
 
 
 def _cost(A, B, C, F, Q, R, X0, gradient, stability_rtol, index_rtol) -> ClosedLoopCost:
