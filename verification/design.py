@@ -325,6 +325,15 @@ def _robust_box_part(problem, design, robust, loop, floor, cpu, samples, seed, s
                              floor=floor, max_cpu=cpu, samples=samples if robust == "problem"
                              else 0, seed=seed, truth=robust == "problem", progress=say,
                              scheduler=scheduler)
-    return rob, robust_findings(rob)
+    findings = robust_findings(rob)
+    if robust == "problem":
+        from ._truth_nominal import truth_nominal, truth_nominal_findings
+
+        say("truth model at the nominal parameters")
+        tn = truth_nominal(problem, design, loop, floor, certify=certify_design)
+        if tn is not None:
+            rob["truth_nominal"] = tn
+            findings += truth_nominal_findings(tn)
+    return rob, findings
 
 

@@ -14,7 +14,6 @@ from fsf_opt.commands._checks import check_float, check_int, check_scheduler
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import Problem, load_problem
 from fsf_opt.optimise.methods import make_design
-from fsf_opt.optimise.selection import wide_blas
 from fsf_opt.realised.variants import (
     compare_realisations,
     format_realisations,
@@ -103,9 +102,8 @@ def run_design(args: argparse.Namespace) -> int:
                              min_decay=args.min_margin, min_ideal_margin=args.min_ideal_margin,
                              validate=args.validate, scheduler=args.scheduler,
                              progress=progress)
-    with wide_blas(problem):
-        verification = timed_stage(progress, "certificates of the ideal and realised loops",
-                                   lambda: verification_summary(problem, design))
+    verification = timed_stage(progress, "certificates of the ideal and realised loops",
+                               lambda: verification_summary(problem, design))
     design = design.with_(info=dict(design.info, verification=verification))
     realisations = timed_stage(progress, "realisation variants",
                                lambda: compare_realisations(shipped, design, own=problem))

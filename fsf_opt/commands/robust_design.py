@@ -141,8 +141,10 @@ _ORDER = ("not robust", "inconclusive", "marginal", "robust")
 
 def robust_columns(problem, design: Design, *, max_cpu: float) -> dict:
     """The bench columns ``robust`` (box certificate of the ideal and realised loops) and
-    ``truth`` (the same on the truth model): the worse verdict of the loops, or ``"no
-    box"`` / ``"no truth model"``; the certificate is capped at ``max_cpu`` CPU s per loop.
+    ``truth`` (the same on the truth model, then in brackets the worse nominal-parameter
+    verdict of its loops, :mod:`verification._truth_nominal`): the worse verdict of the
+    loops, or ``"no box"`` / ``"no truth model"``; the certificate is capped at
+    ``max_cpu`` CPU s per loop.
     An ``nlp-robust`` design's own final certificate is reused."""
     unc = problem.uncertainty
     if unc is None or not unc.parameters:
@@ -158,5 +160,17 @@ def robust_columns(problem, design: Design, *, max_cpu: float) -> dict:
                                    truth=unc.truth is not None)["loops"]
     nominal = [v["verdict"] for k, v in loops.items() if not k.startswith("truth")]
     truth = [v["verdict"] for k, v in loops.items() if k.startswith("truth")]
-    return {"robust": min(nominal, key=_ORDER.index),
-            "truth": min(truth, key=_ORDER.index) if truth else "no truth model"}
+    out = {"robust": min(nominal, key=_ORDER.index),
+           "truth": min(truth, key=_ORDER.index) if truth else "no truth model"}
+    if truth:   # and the proof at the nominal parameters (verification._truth_nominal)
+        from verification._truth_nominal import truth_nominal
+        from verification.design import certify_design
+
+        tn = truth_nominal(problem, design, "both", damping_floor(problem),
+                           certify=certify_design)
+        worst = min((v["verdict"] for v in tn["loops"].values()), key=_NOMINAL.index)
+        out["truth"] += f" (nominal: {worst})"
+    return out
+
+
+_NOMINAL = ("unstable", "inconclusive", "marginal", "certified")

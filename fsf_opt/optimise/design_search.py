@@ -43,9 +43,11 @@ Stages
    feedback stabilisation is NP-hard in general, so that is the heuristic's verdict,
    not a proof).
 
-OpenBLAS is limited to one thread from the selection on (see
-:func:`fsf_opt.optimise.selection.blas_threads`); on large plants the ``J_lqr`` CARE and
-the baseline before it use every thread (:func:`~fsf_opt.optimise.selection.wide_blas`).
+OpenBLAS is limited to one thread for the whole call (see
+:func:`fsf_opt.optimise.selection.blas_threads`), even for the large serial stages: two
+BLAS threads made the 2800-state ``J_lqr`` CARE of ``pad_chain:200`` 1.5 times faster on
+an idle 2-core machine and 4 times slower (565 s wall, 475 s CPU against 122 s) on one
+shared with another job, where OpenBLAS threads spin waiting for a core.
 """
 
 from __future__ import annotations
@@ -66,12 +68,7 @@ from fsf_opt.model.orders import base_denominator, format_order, parse_order
 from fsf_opt.optimise._prescreen import PRESCREEN_ABOVE, PRESCREEN_KEEP, prescreen
 from fsf_opt.optimise._shortlist import polish_shortlist
 from fsf_opt.optimise.ideal_margin import STABILITY_FLOOR, IdealLoop
-from fsf_opt.optimise.selection import (
-    SCREEN_MODE_CUTOFF,
-    blas_threads,
-    select_dofs,
-    wide_blas,
-)
+from fsf_opt.optimise.selection import SCREEN_MODE_CUTOFF, blas_threads, select_dofs
 from fsf_opt.optimise.support import (
     AUTO_IDEAL_MARGIN,
     SupportDesign,
@@ -196,12 +193,11 @@ def optimise_design(problem, *, budget: int | None = None, min_decay: float = 0.
     cands, ords, budget, decay, margin = _check_inputs(
         problem, budget, min_decay, min_ideal_margin, candidates, orders, progress)
     say = progress
-    with wide_blas(problem):  # serial large dense solves (the sweeps below are threaded)
+    with blas_threads(1):
         J_lqr = timed_stage(say, "nlp: J_lqr (full-state LQR of the realised plant)",
                             lambda: lqr_bound(problem))
         baseline, base_info = timed_stage(say, "nlp: thesis transform baseline",
                                           lambda: _baseline(problem))
-    with blas_threads(1):
         stages: list = []
         shortlist, sel_info = _shortlist(problem, cands, ords, budget, decay, stages, say)
         main = _polish_shortlist(problem, shortlist, ords, budget, decay, margin, J_lqr,

@@ -14,7 +14,6 @@ from pathlib import Path
 from fsf_opt._timing import timed_stage
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import Problem
-from fsf_opt.optimise.selection import wide_blas
 
 
 def make_design(problem: Problem, method: str, *, budget: int | None = None,
@@ -47,9 +46,8 @@ def make_design(problem: Problem, method: str, *, budget: int | None = None,
         design = optimise_design(problem, budget=budget, min_decay=min_decay,
                                  min_ideal_margin=min_ideal_margin, validate=validate,
                                  scheduler=scheduler, progress=progress)
-    with wide_blas(problem):
-        design = timed_stage(progress, f"{method}: J and J_lqr on the realised loop",
-                             lambda: _with_objective(problem, design))
+    design = timed_stage(progress, f"{method}: J and J_lqr on the realised loop",
+                         lambda: _with_objective(problem, design))
     design = design.with_(problem=problem_reference(problem))
     solver = dict(design.solver)
     solver.setdefault("wall_s", time.perf_counter() - t0)

@@ -92,28 +92,6 @@ def blas_threads(n: int = 1) -> Iterator[None]:
         yield
 
 
-#: From this many plant states a serial stage's dense solves use every core
-#: (:func:`wide_blas`; a 2824-state real Schur form: 9.6 s on one thread, 6.4 s on two).
-WIDE_BLAS_STATES = 1000
-
-
-@contextlib.contextmanager
-def wide_blas(problem) -> Iterator[None]:
-    """Every BLAS thread inside the block when ``problem``'s realised plant has at least
-    :data:`WIDE_BLAS_STATES` states (else the limit stays as it is).  Only for serial
-    stages (a CARE, one index, the certificates): the limit is process-wide, so a sweep
-    that runs one subset per thread keeps :func:`blas_threads` at 1."""
-    import os
-
-    from fsf_opt.realised.plant import realised_plant
-
-    if realised_plant(problem).n < WIDE_BLAS_STATES:
-        yield
-        return
-    with blas_threads(os.cpu_count() or 1):
-        yield
-
-
 @dataclass(frozen=True, kw_only=True)
 class BalancedLoop:
     """Realised loop of a channel set, balanced (``J`` and eigenvalues unchanged)."""
