@@ -75,3 +75,67 @@ def test_no_groups_without_a_multi_disk_component():
     O = np.zeros((3, 3))
     d = np.full((3, 3), 10.0)
     assert group_isolations(O, O.sum(1), d, np.arange(3)) == []
+
+
+def _reference_groups(O, r, d, labels):
+    """The plain loops over every partition and scaling (the definition)."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from verification._box_groups import T_GROUPS
+
+    n = r.size
+    ncomp = int(labels.max()) + 1
+    multi = np.bincount(labels, minlength=ncomp) > 1
+    same_plain = labels[:, None] == labels[None, :]
+    out = []
+    for tp in T_GROUPS:
+        close = d <= tp * (r[:, None] + r[None, :])
+        np.fill_diagonal(close, False)
+        ng, g = connected_components(csr_matrix(close), directed=False)
+        member = np.zeros((n, ng))
+        member[np.arange(n), g] = 1.0
+        Og = O @ member
+        inner, into_T = Og[np.arange(n), g], Og[:, g].T
+        other = g[:, None] != g[None, :]
+        rad = np.full(n, np.inf)
+        for t in T_GROUPS:
+            rad_t = inner + t * (r - inner)
+            sep = d > rad_t[:, None] + r[None, :] + (1.0 / t - 1.0) * into_T
+            iso = np.ones(ng, bool)
+            np.logical_and.at(iso, g, np.all(sep | ~other, axis=1))
+            rad = np.where(iso[g], rad_t, rad)
+        clash = other & same_plain & (d <= rad[:, None] + rad[None, :])
+        ok = np.isfinite(rad) & ~np.any(clash, axis=1)
+        comp_ok = np.ones(ncomp, bool)
+        np.logical_and.at(comp_ok, labels, ok)
+        comp_ok &= multi
+        if comp_ok.any():
+            out.append((tp, ng < n, rad, comp_ok))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_group_isolations_match_the_plain_loops(seed):
+    """The vectorised partitions give exactly the results of the plain loops, less the
+    repeats and the all-singleton partitions (which the single-disk isolations cover)."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(4, 14))
+    lam = -10.0 ** rng.uniform(-1, 1, n) + 1j * rng.uniform(-3, 3, n)
+    k = int(rng.integers(0, 4))
+    lam[:k] = lam[0]
+    b = _bound(_matrix(rng, lam, 10.0 ** rng.uniform(-4, -1)))
+    an = analyse_box(b)
+    r = b.off.sum(axis=1)
+    d = np.abs(b.lam[:, None] - b.lam[None, :])
+    got = group_isolations(b.off, r, d, an.labels)
+    ref = _reference_groups(b.off, r, d, an.labels)
+    for gi in got:
+        assert any(np.array_equal(gi.rad, rad) and np.array_equal(gi.comp_ok, ok)
+                   for _, _, rad, ok in ref)
+    for _, grouped, rad, ok in ref:
+        found = any(np.array_equal(gi.rad, rad) and np.array_equal(gi.comp_ok, ok)
+                    for gi in got)
+        assert found or not grouped
+        if not grouped:   # singletons: every such component already isolated disk by disk
+            assert np.all(an.iso <= rad)

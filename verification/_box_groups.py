@@ -21,6 +21,16 @@ unions are pairwise disjoint: they then hold ``|P|`` distinct eigenvalues, and s
 eigenvalue of ``P`` lies in a shrunk disk.  The groups for a given ``t`` are the
 connected components of the graph "disks ``i``, ``j`` still touch when both radii are
 scaled by ``t``" (any partition is valid; this one keeps close eigenvalues together).
+
+Only the speed of the computation differs from the plain loops over the partitions and
+scalings: the touch graphs are nested (``t`` decreasing), so a graph with as many edges
+as the previous one is the same graph and gives the same partition (skipped, as is a
+partition equal to the previous one, or a result equal to one already kept), and a graph
+without edges gives singleton groups, each isolated exactly as by the single-disk
+scalings of :func:`~verification._robust_box.analyse_box` (``T_GROUPS`` is a subset of
+its grid, so those radii are at most these), which then account for every component
+these would: such partitions, and every later one, are not returned.  The scalings of
+one partition are tested together (one array over ``T_GROUPS``).
 """
 
 from __future__ import annotations
@@ -61,29 +71,47 @@ def group_isolations(O: np.ndarray, r: np.ndarray, d: np.ndarray, labels: np.nda
     if not multi.any():
         return []
     same_plain = labels[:, None] == labels[None, :]
-    out = []
+    rr = r[:, None] + r[None, :]
+    out, edges, prev = [], -1, None
     for tp in T_GROUPS:                      # the partition: disks that touch at tp r
-        close = d <= tp * (r[:, None] + r[None, :])
+        close = d <= tp * rr
         np.fill_diagonal(close, False)
+        count = int(np.count_nonzero(close))
+        if count == 0:                       # singletons from here on (module docstring)
+            break
+        if count == edges:                   # the same graph: the same partition
+            continue
+        edges = count
         ng, g = connected_components(csr_matrix(close), directed=False)
-        member = np.zeros((n, ng))
-        member[np.arange(n), g] = 1.0
-        Og = O @ member                      # Og[m, C] = sum_{j in C} O_mj
-        inner = Og[np.arange(n), g]
-        into_T = Og[:, g].T                  # [i, m] = sum_{j in C(i)} O_mj
-        other = g[:, None] != g[None, :]     # [i, m]: m outside the group of i
-        rad = np.full(n, np.inf)
-        for t in T_GROUPS:                   # each group: the smallest t that isolates it
-            rad_t = inner + t * (r - inner)
-            sep = d > rad_t[:, None] + r[None, :] + (1.0 / t - 1.0) * into_T
-            iso = np.ones(ng, bool)
-            np.logical_and.at(iso, g, np.all(sep | ~other, axis=1))
-            rad = np.where(iso[g], rad_t, rad)
+        if prev is not None and np.array_equal(g, prev):
+            continue
+        prev = g
+        rad = _group_radii(O, r, d, g, ng)
+        other = g[:, None] != g[None, :]
         clash = other & same_plain & (d <= rad[:, None] + rad[None, :])
-        ok = np.isfinite(rad) & ~np.any(clash, axis=1)
-        comp_ok = np.ones(ncomp, bool)
-        np.logical_and.at(comp_ok, labels, ok)
-        comp_ok &= multi
-        if comp_ok.any():
+        bad = ~(np.isfinite(rad) & ~np.any(clash, axis=1))
+        comp_ok = multi & (np.bincount(labels, weights=bad, minlength=ncomp) == 0)
+        if comp_ok.any() and not any(np.array_equal(rad, o.rad)
+                                     and np.array_equal(comp_ok, o.comp_ok) for o in out):
             out.append(GroupIsolation(t=float(tp), rad=rad, comp_ok=comp_ok))
     return out
+
+
+def _group_radii(O: np.ndarray, r: np.ndarray, d: np.ndarray, g: np.ndarray, ng: int
+                 ) -> np.ndarray:
+    """Radii of the disks of each group ``g`` under the smallest scaling of
+    :data:`T_GROUPS` that isolates the group (``inf`` if none)."""
+    n = r.size
+    member = np.zeros((n, ng))
+    member[np.arange(n), g] = 1.0
+    Og = O @ member                          # Og[m, C] = sum_{j in C} O_mj
+    inner = Og[np.arange(n), g]
+    into_T = Og[:, g].T                      # [i, m] = sum_{j in C(i)} O_mj
+    other = g[:, None] != g[None, :]         # [i, m]: m outside the group of i
+    t = np.asarray(T_GROUPS)[:, None]
+    rad_t = inner + t * (r - inner)          # (scaling, disk)
+    sep = d > rad_t[:, :, None] + r[None, None, :] + (1.0 / t - 1.0)[:, :, None] * into_T
+    fail = np.any(~sep & other, axis=2)      # (scaling, disk): touches a disk outside
+    iso = (fail.astype(float) @ member == 0)[:, g]   # (scaling, disk): its group isolated
+    last = iso.shape[0] - 1 - np.argmax(iso[::-1], axis=0)   # the smallest t isolating
+    return np.where(iso.any(axis=0), rad_t[last, np.arange(n)], np.inf)

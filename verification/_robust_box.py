@@ -53,6 +53,9 @@ from ._box_taylor import taylor_bound
 
 _T_GRID = np.array([1.0, 0.3, 0.1, 0.03, 0.01, 3e-3, 1e-3, 3e-4, 1e-4, 1e-5, 1e-6])
 _N_PHI = 9
+#: The first-order fallback of :func:`prove_box` is dropped (for sets that fail on a valid
+#: second-order bound) after this many tries without a proof (speed only).
+FALLBACK_TRIES = 16
 
 
 def required_angle(kind: str, order: float, zeta: float) -> float:
@@ -215,7 +218,9 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
     taylor_bound` (second-order centres, decoupled radii) and falls back to the first-
     order :func:`verification._box_bound.box_bound` when that one proves the box (tried
     only when fewer than half of the second-order sets fail: the first-order radii are
-    larger).  The choice of split axis and of the fallback affect speed, not soundness.
+    larger; and no more once :data:`FALLBACK_TRIES` tries proved nothing, unless the
+    second-order bound itself failed).  The choice of split axis and of the fallback
+    affect speed, not soundness.
 
     ``hybrid``: a sub-box that fails may still be proved by :mod:`verification.
     _box_hybrid` (its sets in ``Omega`` or in a disk about 0, plus a frequency-domain
@@ -225,7 +230,7 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
     cover = HybridCover(loop, lo, hi, theta, max_radius=default_max_radius(loop, lo, hi)
                         ) if hybrid else None
     queue = deque([(lo, hi)])
-    done, min_angle, plain = 0, np.inf, []
+    done, min_angle, plain, fallback = 0, np.inf, [], [0, 0]   # fallback: tries, proofs
     while queue:
         if done >= max_boxes or time.process_time() - t0 > max_cpu:
             why = (f"budget of {max_boxes} boxes" if done >= max_boxes
@@ -238,16 +243,18 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
             lambda a, b=(blo, bhi): cover.prove(a, *b, t0 + max_cpu))  # noqa: B023
         an, ok, fail = _try_box(taylor_bound(loop, blo, bhi) if second_order
                                 else box_bound(loop, blo, bhi), theta, hyb)
-        if not ok and second_order and (not an.bound.ok or fail.mean() < 0.5):
+        if not ok and second_order and (not an.bound.ok or (
+                fail.mean() < 0.5 and (fallback[1] > 0 or fallback[0] < FALLBACK_TRIES))):
             an1, ok1, fail1 = _try_box(box_bound(loop, blo, bhi), theta)
+            fallback[0] += 1
             if ok1:
                 an, ok, fail = an1, ok1, fail1
+                fallback[1] += 1
         if ok and fail is None:   # proved by the hybrid proof (sets in Omega u D_R)
             min_angle = min(min_angle, theta)
             continue
         if ok:   # the least proved angle, to 1e-6 rad (a lower bound: reported only)
-            min_angle = min(min_angle, proved_angle(an, lo=theta, hi=min(np.pi, theta + 0.1),
-                                                    tol=1e-6))
+            min_angle = _least_angle(an, theta, min_angle)
             plain.append((blo, bhi))
             continue
         k = _split_axis(an.bound, fail, blo, bhi, theta)
@@ -259,6 +266,15 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
         a_hi[k], b_lo[k] = mid, mid
         queue.extend([(blo, a_hi), (b_lo, bhi)])
     return _result(loop, theta, lo, hi, done, plain, cover, [], min_angle, t0, "")
+
+
+def _least_angle(an: BoxAnalysis, theta: float, least: float) -> float:
+    """The least proved angle so far, ``least``, updated with the box of ``an`` (which
+    passes at ``theta``): unchanged if the box passes at ``least`` (its proved angle is at
+    least that), else a bisection below ``least`` (:func:`proved_angle`, to 1e-6 rad)."""
+    if least == -np.inf or (np.isfinite(least) and an.passes(least)[0]):
+        return least
+    return min(least, proved_angle(an, lo=theta, hi=min(np.pi, theta + 0.1, least), tol=1e-6))
 
 
 def _result(loop, theta, lo, hi, done, plain, cover, remaining, min_angle, t0, why
