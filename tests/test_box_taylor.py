@@ -81,3 +81,59 @@ def test_monte_carlo_same_on_every_scheduler(setup):
     a = monte_carlo(loops, lo, hi, 50, 3, scheduler="serial")
     b = monte_carlo(loops, lo, hi, 50, 3)
     assert a == b
+
+
+def _reference_decoupled(lam, Phi, Psi, Z, w):
+    """The second-order sums pair by pair, every product with its own rounding radius
+    (the definition the side-by-side products of ``_second_order`` must bound)."""
+    from verification._box_bound import _U, _mul
+    from verification._box_taylor import _decoupling
+
+    n, K = lam.size, len(Phi)
+    S, _, dec = _decoupling(lam, Phi, w)
+    psi = np.zeros((n, K, K), complex)
+    P2bar, C2, rnd, Dbar = (np.zeros((n, n)) for _ in range(4))
+    for k in range(K):
+        for l in range(K):
+            ww = w[k] * w[l]
+            a, ea = _mul(Phi[k], 0.0, S[l], 0.0)
+            b, eb = _mul(S[l], 0.0, Phi[k], 0.0)
+            d, ed = _mul(S[k], 0.0, np.where(dec, Phi[l], 0.0), 0.0)
+            comm = a - b
+            C2 += ww * (np.abs(comm) + 2 * _U * (np.abs(a) + np.abs(b)))
+            p2 = comm + d + Psi.get((k, l), 0.0)
+            rnd += ww * (ea + eb + ed + 4 * _U * (np.abs(p2) + np.abs(d) + np.abs(comm)))
+            psi[:, k, l] = np.diag(p2)
+            P2bar += ww * np.abs(p2)
+            Dbar += ww * (np.abs(d) + ed)
+    return psi, P2bar, C2, rnd, Dbar
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_side_by_side_products_match_the_pairwise_sums(seed):
+    """``_decoupled`` with the products of one ``k`` side by side and the rounding radii in
+    closed form gives the pairwise values (to rounding) and never smaller radii."""
+    import verification._box_taylor as bt
+
+    rng = np.random.default_rng(seed)
+    n, K = 12, 3
+    lam = -10.0 ** rng.uniform(-1, 1, n) + 1j * rng.uniform(-30, 30, n)
+    lam[1] = lam[0] + 1e-6
+    c = lambda: rng.standard_normal((n, n)) + 1j * rng.standard_normal((n, n))  # noqa: E731
+    Phi = [c() for _ in range(K)]
+    Psi = {(1, l): 0.1 * c() for l in range(K)}
+    w = 10.0 ** rng.uniform(-4, -2, K)
+    Z = 1e-9 * np.abs(c())
+    psi, P2bar, C2, rnd, Dbar = _reference_decoupled(lam, Phi, Psi, Z, w)
+    got = bt._second_order(Phi, *bt._decoupling(lam, Phi, w)[::2], Psi, w)
+    assert np.allclose(got[0], psi, rtol=1e-12, atol=1e-15 * np.abs(psi).max())
+    for new, ref in ((got[1], P2bar), (got[2], C2), (got[4], Dbar)):
+        assert np.allclose(new, ref, rtol=1e-6, atol=1e-13 * ref.max())
+    S, _, dec = bt._decoupling(lam, Phi, w)
+    Sbar = sum(wk * np.abs(x) for wk, x in zip(w, S, strict=True))
+    Odec = sum(wk * np.abs(np.where(dec, P, 0.0)) for wk, P in zip(w, Phi, strict=True))
+    eC2, e_rnd, eD = bt._second_rounding(Phi, Sbar, Odec, got[3], w)
+    # never below the pairwise radii (up to the rounding of the other evaluation order)
+    assert np.all(got[2] + eC2 >= C2 * (1 - 1e-14))
+    assert np.all(e_rnd >= rnd)
+    assert np.all(got[4] + eD >= Dbar * (1 - 1e-14))
