@@ -125,3 +125,25 @@ def test_abe_realistic_ideal_loop_proved_over_the_whole_box(tmp_path):
     res = prove_box(loop, *unc.box(), theta, max_boxes=20000, max_cpu=600)
     assert res.proved and res.proved_fraction == 1.0
     assert res.min_angle >= theta
+
+
+def test_cached_quadratic_parts_match_the_direct_sums():
+    """``BoxBound.quad_min`` / ``quad_size`` from the parts kept per box equal the direct
+    sums over ``k, l`` (to rounding) for every direction."""
+    from verification._box_bound import BoxBound
+
+    rng = np.random.default_rng(1)
+    n, K = 7, 5
+    psi = rng.standard_normal((n, K, K)) + 1j * rng.standard_normal((n, K, K))
+    w = rng.uniform(0.01, 0.1, K)
+    b = BoxBound(np.zeros(n, complex), np.zeros((n, K), complex), w, np.zeros(n),
+                 np.zeros((n, n)), psi=psi)
+    size = np.einsum("ikl,k,l->i", np.abs(psi), w, w)
+    for ang in np.linspace(0.0, np.pi, 9):
+        e = np.exp(-1j * ang)
+        a = (psi * e).imag
+        ref = (np.minimum(np.einsum("ikk->ik", a), 0.0) @ w ** 2
+               - np.einsum("ikl,kl->i", np.abs(a + a.transpose(0, 2, 1)),
+                           np.triu(np.outer(w, w), 1)))
+        assert np.all(np.abs(b.quad_min(e) - ref) <= 1e-14 * size)
+    assert np.array_equal(b.quad_size(), size)

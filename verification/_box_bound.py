@@ -32,6 +32,7 @@ Gershgorin, §6.1).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import scipy.linalg as sla
@@ -123,20 +124,31 @@ class BoxBound:
 
     def quad_min(self, e: complex) -> np.ndarray:
         """Lower bound of ``Im(e sum_kl delta_k delta_l psi_ikl)`` over the box, per ``i``:
-        ``sum_k min(0, a_kk w_k^2) - sum_{k<l} |a_kl + a_lk| w_k w_l``."""
+        ``sum_k min(0, a_kk w_k^2) - sum_{k<l} |a_kl + a_lk| w_k w_l`` (evaluated in
+        floating point: its rounding, a few ``U`` times :meth:`quad_size`, lies inside the
+        ``1e-13`` margin of :func:`verification._robust_box._set_min`)."""
         if self.psi is None:
             return np.zeros(self.lam.size)
-        a = (self.psi * e).imag
-        dg = np.einsum("ikk->ik", a)
-        out = np.minimum(dg, 0.0) @ (self.w ** 2)
-        sym = np.abs(a + a.transpose(0, 2, 1))
-        ww = np.triu(np.outer(self.w, self.w), 1)
-        return out - np.einsum("ikl,kl->i", sym, ww)
+        dg, up, lo, ww = self._quad_parts
+        out = np.minimum((dg * e).imag, 0.0) @ (self.w ** 2)
+        return out - np.abs((up * e).imag + (lo * e).imag) @ ww
+
+    @cached_property
+    def _quad_parts(self):
+        """``psi_ikk``, ``psi_ikl`` and ``psi_ilk`` for ``k < l``, and ``w_k w_l`` (the
+        box is fixed: computed once for every direction of :meth:`quad_min`)."""
+        k, l = np.triu_indices(self.psi.shape[1], 1)
+        return (np.einsum("ikk->ik", self.psi), self.psi[:, k, l], self.psi[:, l, k],
+                self.w[k] * self.w[l])
 
     def quad_size(self) -> np.ndarray:
         """Bound of ``|sum_kl delta_k delta_l psi_ikl|`` over the box, per ``i``."""
         if self.psi is None:
             return np.zeros(self.lam.size)
+        return self._quad_size
+
+    @cached_property
+    def _quad_size(self) -> np.ndarray:
         return np.einsum("ikl,k,l->i", np.abs(self.psi), self.w, self.w)
 
 
