@@ -14,6 +14,7 @@ from fsf_opt.commands._checks import check_float, check_int, check_scheduler
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import Problem, load_problem
 from fsf_opt.optimise.methods import make_design
+from fsf_opt.realised.performance import INDEX_RTOL
 from fsf_opt.realised.variants import (
     compare_realisations,
     format_realisations,
@@ -163,8 +164,11 @@ def robust_lines(design: Design) -> list[str]:
         return []
     pr = rob["price"]
     box = ", ".join(f"{k} in [{a:.4g}, {b:.4g}]" for k, (a, b) in rob["box"].items())
+    inc = pr["increase"]
+    change = (f"{100 * inc:+.3g} %" if abs(inc) >= INDEX_RTOL else
+              f"+0 % (below the index accuracy, {INDEX_RTOL:g} relative)")
     lines = [f"  price of robustness: J/J_lqr = {pr['robust_ratio']:.6g} (robust) vs "
-             f"{pr['nominal_ratio']:.6g} (nominal), +{100 * pr['increase']:.3g} %",
+             f"{pr['nominal_ratio']:.6g} (nominal), {change}",
              f"  robust over the box ({box}; damping floor {rob['floor']:.3g}): "
              f"{str(rob['verdict']).upper()} after {len(rob['rounds'])} round(s), "
              f"{len(rob['scenarios'])} scenarios ({rob['cpu_s']:.1f} CPU s)"]
@@ -173,6 +177,11 @@ def robust_lines(design: Design) -> list[str]:
         lines.insert(1, f"  mean J over {mean['scenarios']} scenarios (--objective mean): "
                         f"{mean['robust_J_mean']:.6g} (robust) vs {mean['nominal_J_mean']:.6g} "
                         "(nominal design)")
-    for name, v in (rob.get("certificate") or {}).get("loops", {}).items():
+    cert = rob.get("certificate") or {}
+    for name, v in cert.get("loops", {}).items():
         lines.append(f"    {name} loop: {v['verdict']} ({v.get('reason', '')})")
+    for name, v in (cert.get("truth_nominal") or {}).items():
+        least = v.get("least_damping")
+        lines.append(f"    truth model {name} loop at the nominal parameters: {v['verdict']}"
+                     + ("" if least is None else f" (least damping {least:.3g})"))
     return lines

@@ -8,11 +8,15 @@ certificate is built here and handed in as a callable (:func:`box_check`):
    (:func:`verification._worst_case.worst_case`) on every loop over the box, and the
    eigen test of the truth model at its nominal point; a point below the damping floor
    is returned at once as a new scenario;
-2. otherwise the **box certificate**
+2. otherwise the **box certificate** of the design model's loops
    (:func:`verification._robust_cert.robust_certificate`, within ``max_cpu`` CPU
-   seconds per loop, truth model included): ``robust`` ends the loop; the worst
-   points of ``marginal`` / ``not robust`` loops become scenarios; ``inconclusive``
-   without a point ends it with that verdict.
+   seconds per loop) and the truth model's loops **certified at the nominal parameters**
+   (:mod:`verification._truth_nominal`; the truth model's own box proof is left to
+   ``fsf-opt certify --robust``, which reports it): ``robust`` (box proved and every
+   truth loop certified with the floor met) ends the loop; the worst points of
+   ``marginal`` / ``not robust`` loops become scenarios, a truth loop below the floor
+   tightens the truth scenario; ``inconclusive`` without a point ends it with that
+   verdict.
 """
 
 from __future__ import annotations
@@ -23,8 +27,9 @@ from fsf_opt._errors import InputError
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.uncertainty import Uncertainty, scaling_box
 
-#: CPU seconds per loop of the box certificate inside the design loop.
-DESIGN_CERT_CPU = 30.0
+#: CPU seconds per loop of the box certificate inside the design loop (as ``certify``'s
+#: default: the ABE realistic loops need about 30 s each).
+DESIGN_CERT_CPU = 60.0
 #: Sub-boxes per loop of that certificate (the CPU cap binds first on large loops).
 DESIGN_CERT_BOXES = 20000
 
@@ -98,15 +103,36 @@ def box_check(problem, unc: Uncertainty, *, floor: float, loop: str = "both",
                     "truth_points": tpts}
         say("nlp robust: worst-case search finds no point below the floor; box certificate")
         rob = robust_certificate(problem, design, unc, loop, floor=floor, max_cpu=max_cpu,
-                                 max_boxes=DESIGN_CERT_BOXES, truth=truth, seed=seed)
-        pts, tpts = [], []
-        for name, v in rob["loops"].items():
-            if v["verdict"] in ("not robust", "marginal"):
-                q = np.array(list(v["worst_point"].values()), dtype=float)
-                (tpts if name.startswith("truth") else pts).append(q)
-        return {"verdict": rob["verdict"], "points": pts, "truth_points": tpts,
-                "loops": {k: summary(v) for k, v in rob["loops"].items()}}
+                                 max_boxes=DESIGN_CERT_BOXES, truth=False, seed=seed)
+        pts = [np.array(list(v["worst_point"].values()), dtype=float)
+               for v in rob["loops"].values() if v["verdict"] in ("not robust", "marginal")]
+        out = {"verdict": rob["verdict"], "points": pts, "truth_points": [],
+               "loops": {k: summary(v) for k, v in rob["loops"].items()}}
+        if truth:
+            out.update(_truth_at_nominal(problem, design, loop, floor, rob["verdict"]))
+        return out
     return check
+
+
+def _truth_at_nominal(problem, design: Design, loop: str, floor: float, box: str) -> dict:
+    """The truth model's part of the design loop's verdict: its loops certified at the
+    nominal parameters (:mod:`verification._truth_nominal`; a box proof of the 40-element
+    truth model does not close within a design round's budget).  ``robust`` needs the
+    box verdict ``robust`` *and* every truth loop certified with the floor met; a truth
+    loop below the floor or unstable is a cut on the truth scenario."""
+    from verification._truth_nominal import truth_nominal
+    from verification.design import certify_design
+
+    tn = truth_nominal(problem, design, loop, floor, certify=certify_design)
+    verdicts = [v["verdict"] for v in tn["loops"].values()]
+    out: dict = {"truth_nominal": {k: {"verdict": v["verdict"],
+                                       "least_damping": v["least_damping"]}
+                                   for k, v in tn["loops"].items()}}
+    if any(v in ("marginal", "unstable") for v in verdicts):
+        out.update(verdict="floor missed on the truth model", truth_points=[None])
+    elif box == "robust" and any(v != "certified" for v in verdicts):
+        out["verdict"] = "inconclusive"
+    return out
 
 
 def summary(v: dict) -> dict:
