@@ -32,7 +32,8 @@ METHODS = ("lqr", "reduced", "transform", "nlp", "nlp-robust")
 COLUMNS = ("problem", "method", "sensors", "channels", "ratio", "ideal", "ideal_margin_rad",
            "realised", "realised_decay", "worst_mode", "robust", "truth", "design_s",
            "design_cpu_s", "certify_s", "certify_cpu_s", "note")
-#: CPU seconds per loop of the box certificate in a bench row (``robust``, ``truth``).
+#: CPU seconds per loop of the box certificate in a bench row (``robust``, ``truth``);
+#: an ``nlp-robust`` row keeps its own design certificate (the method's default budget).
 BENCH_ROBUST_CPU = 5.0
 
 
@@ -60,8 +61,7 @@ def bench_row(problem, method: str, scheduler: str | None = None
 
     try:
         if method == "nlp-robust":
-            design = make_robust_design(problem, "problem", scheduler=scheduler,
-                                        max_cpu=BENCH_ROBUST_CPU)
+            design = make_robust_design(problem, "problem", scheduler=scheduler)
         else:
             design = make_design(problem, method, scheduler=scheduler)
     except FsfError as exc:

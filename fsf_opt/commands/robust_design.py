@@ -175,10 +175,9 @@ def robust_columns(problem, design: Design, *, max_cpu: float) -> dict:
     unc = problem.uncertainty
     if unc is None or not unc.parameters:
         return {"robust": "no box", "truth": "no truth model"}
-    own = (design.info.get("robust") or {}).get("certificate", {}).get("loops")
-    if own:
-        loops = own
-    else:
+    own_cert = (design.info.get("robust") or {}).get("certificate") or {}
+    loops = own_cert.get("loops")
+    if not loops:
         from verification._robust_cert import robust_certificate
 
         floor = damping_floor(problem)
@@ -188,14 +187,17 @@ def robust_columns(problem, design: Design, *, max_cpu: float) -> dict:
     truth = [v["verdict"] for k, v in loops.items() if k.startswith("truth")]
     out = {"robust": min(nominal, key=_ORDER.index),
            "truth": min(truth, key=_ORDER.index) if truth else "no truth model"}
-    if truth:   # and the proof at the nominal parameters (verification._truth_nominal)
-        from verification._truth_nominal import truth_nominal
-        from verification.design import certify_design
+    if unc.truth is not None:  # and the proof at the nominal parameters
+        tn = own_cert.get("truth_nominal")
+        if tn is None:
+            from verification._truth_nominal import truth_nominal
+            from verification.design import certify_design
 
-        tn = truth_nominal(problem, design, "both", damping_floor(problem),
-                           certify=certify_design)
-        worst = min((v["verdict"] for v in tn["loops"].values()), key=_NOMINAL.index)
-        out["truth"] += f" (nominal: {worst})"
+            tn = truth_nominal(problem, design, "both", damping_floor(problem),
+                               certify=certify_design)["loops"]
+        worst = min((v["verdict"] for v in tn.values()), key=_NOMINAL.index)
+        box = out["truth"] if truth else "box not tried"
+        out["truth"] = f"{box} (nominal: {worst})"
     return out
 
 
