@@ -157,6 +157,14 @@ def verification_summary(problem: Problem, design: Design) -> dict:
     return out
 
 
+def _scope(rob: dict) -> str:
+    """What a design-loop verdict covers when a truth model was checked (its box proof is
+    ``certify --robust``'s, whose overall verdict includes it)."""
+    if not (rob.get("certificate") or {}).get("truth_nominal"):
+        return ""
+    return " (the design model over the box, the truth model at its nominal parameters)"
+
+
 def robust_lines(design: Design) -> list[str]:
     """The price of robustness and the robust verdict of an ``nlp-robust`` design."""
     rob = design.info.get("robust")
@@ -170,8 +178,8 @@ def robust_lines(design: Design) -> list[str]:
     lines = [f"  price of robustness: J/J_lqr = {pr['robust_ratio']:.6g} (robust) vs "
              f"{pr['nominal_ratio']:.6g} (nominal), {change}",
              f"  robust over the box ({box}; damping floor {rob['floor']:.3g}): "
-             f"{str(rob['verdict']).upper()} after {len(rob['rounds'])} round(s), "
-             f"{len(rob['scenarios'])} scenarios ({rob['cpu_s']:.1f} CPU s)"]
+             f"{str(rob['verdict']).upper()}{_scope(rob)} after {len(rob['rounds'])} "
+             f"round(s), {len(rob['scenarios'])} scenarios ({rob['cpu_s']:.1f} CPU s)"]
     mean = rob.get("mean")
     if mean:
         lines.insert(1, f"  mean J over {mean['scenarios']} scenarios (--objective mean): "
