@@ -44,13 +44,16 @@ GAP_RTOL = 1e-3
 #: Above this many realised-loop states (after the modal cut) the polish also runs on the
 #: screening realisation (:data:`~fsf_opt.optimise.selection.SCREEN_SECTIONS` Oustaloup
 #: sections for the channels *and* the plant's viscoelastic filters,
-#: :func:`screening_problem`), checked on the full loop like the modal cut.
+#: :func:`~fsf_opt.optimise.selection.screening_problem`), checked on the full loop like
+#: the modal cut.
 SECTIONS_REDUCTION_STATES = 1500
+
 
 def polish_model(problem, channels, cut: float | None):
     """The problem the polish NLP runs on: ``problem`` itself, or its screening realisation
-    (:func:`screening_problem`) when the realised loop of ``channels`` would have more than
-    :data:`SECTIONS_REDUCTION_STATES` states after the modal cut ``cut``."""
+    (:func:`~fsf_opt.optimise.selection.screening_problem`) when the realised loop of
+    ``channels`` would have more than :data:`SECTIONS_REDUCTION_STATES` states after the
+    modal cut ``cut``."""
     from fsf_opt.realised.plant import realised_plant
     from fsf_opt.realised.realisation import channel_filter
 
