@@ -147,10 +147,13 @@ def robust_table(rob: dict) -> list[str]:
 
 
 def robust_certificate(problem: Problem, design: Design, unc: Uncertainty, loop: str, *,
-                       floor: float, max_cpu: float = 60.0, max_boxes: int = 2000,
+                       floor: float, max_cpu: float = 60.0, max_boxes: int = 20000,
                        samples: int = 0, seed: int = 0, truth: bool = True,
                        progress=None, scheduler: str | None = None) -> dict:
     """Verdicts over the box ``unc`` for every requested loop, and on the truth model.
+
+    ``max_cpu`` CPU seconds per loop bound the work; ``max_boxes`` (analysed sub-boxes per
+    loop) is only a backstop (the ABE realistic realised loop analyses 1,935).
 
     Returns ``{"box": ..., "loops": {name: verdict dict}, "montecarlo": ...}``; names are
     ``ideal``, ``realised``, ``truth ideal``, ``truth realised``.
