@@ -1,6 +1,7 @@
 """The optional roll-off of the realised channels (issue 9, item 4).
 
-``fsf_opt.model.rolloff``: a low-pass ``(w_r / (s + w_r))^m`` after every channel filter,
+``fsf_opt.model.rolloff``: a low-pass of ``m`` lags (corners a factor 2 apart, centred on
+``w_r``) after every channel filter,
 set in ``[realisation] rolloff`` or by ``fsf-opt design --rolloff``; recorded in
 ``design.json`` and used by ``certify`` and ``implement``; its price is the
 ``without roll-off`` row of the realisation variants.

@@ -149,7 +149,8 @@ def _add_design(sub) -> None:
     sp.add_argument("--sections", type=int, default=None,
                     help="Oustaloup sections per channel instead of the problem file's")
     sp.add_argument("--rolloff", default=None, metavar="W[,ORDER]|none",
-                    help="low-pass (W/(s+W))^ORDER after every channel filter (W in rad/s, "
+                    help="low-pass of ORDER lags, corners a factor 2 apart centred on W, after "
+                         "every channel filter (W in rad/s, "
                          "ORDER 1-4, default 1) instead of the problem file's; none: without")
     sp.add_argument("--scheduler", default=None,
                     help="Dask scheduler for subset sweeps: threads (default), processes, "

@@ -43,7 +43,7 @@ MAX_ROLLOFF_ORDER = 4
 
 @dataclass(frozen=True)
 class RollOff:
-    """The low-pass ``(w_r / (s + w_r))^m`` after every channel filter.
+    """The low-pass ``prod_k w_k / (s + w_k)`` (module docstring) after every channel filter.
 
     Attributes
     ----------
