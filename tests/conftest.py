@@ -16,6 +16,21 @@ def _single_threaded_blas():
         yield
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _private_lqr_store(tmp_path_factory):
+    """The persistent J_lqr store (fsf_opt.realised.lqr_store) in a folder of this run, so
+    that tests neither read nor fill the user's cache (subprocesses inherit it)."""
+    import os
+
+    old = os.environ.get("FSF_OPT_CACHE")
+    os.environ["FSF_OPT_CACHE"] = str(tmp_path_factory.mktemp("lqr-store"))
+    yield
+    if old is None:
+        os.environ.pop("FSF_OPT_CACHE", None)
+    else:
+        os.environ["FSF_OPT_CACHE"] = old
+
+
 @pytest.fixture(scope="session")
 def two_dof():
     return load_problem("two_dof")

@@ -135,3 +135,21 @@ def test_modal_lqr_bracket_refuses_undamped_modes():
     with pytest.raises(ValueError, match="damped"):
         modal_lqr_bracket(pl.A, pl.B, pl.weight(p.Q), np.atleast_2d(p.R),
                           pl.covariance(initial_covariance(p)), pl.N, first_modes=4)
+
+
+def test_modal_lqr_bracket_gives_up_when_it_stalls(monkeypatch):
+    """A bracket whose residual ratio mu_lo falls too slowly as modes are doubled gives up
+    (the caller then solves the full CARE) instead of spending rounds that cost more than
+    it; on cantilever_beam:20 mu_lo goes 6.95 -> 1.76 from 4 to 8 modes (ratio 0.25)."""
+    from fsf_opt.model.problem import initial_covariance
+    from fsf_opt.realised import lqr_modal
+    from fsf_opt.realised.plant import realised_plant
+
+    p = load_problem("cantilever_beam:20")
+    pl = realised_plant(p)
+    args = (pl.A, pl.B, pl.weight(p.Q), np.atleast_2d(p.R), pl.covariance(initial_covariance(p)),
+            pl.N)
+    assert lqr_modal.modal_lqr_bracket(*args, first_modes=4)["modes"] == pl.N
+    monkeypatch.setattr(lqr_modal, "STALL_RATIO", 0.2)
+    with pytest.raises(lqr_modal.BracketStalled, match="does not close"):
+        lqr_modal.modal_lqr_bracket(*args, first_modes=4)

@@ -107,7 +107,7 @@ def run_design(args: argparse.Namespace) -> int:
                                lambda: verification_summary(problem, design))
     design = design.with_(info=dict(design.info, verification=verification))
     realisations = timed_stage(progress, "realisation variants",
-                               lambda: compare_realisations(shipped, design, own=problem))
+                               lambda: realisation_summary(shipped, problem, design))
     design = design.with_(objective=dict(design.objective, realisations=realisations))
     path = write_artefacts(out, {"design.json": json_bytes(design.to_dict())})["design.json"]
     obj = design.objective
@@ -116,6 +116,8 @@ def run_design(args: argparse.Namespace) -> int:
     if obj:
         print(f"  J = {obj['J']:.6g}, J_lqr = {obj['J_lqr']:.6g}, J/J_lqr = {obj['ratio']:.6g}"
               + ("" if obj.get("stable", True) else "  (realised loop UNSTABLE: J = inf)"))
+    for line in design_model_lines(design):
+        print(line)
     for name, v in design.info["verification"].items():
         below = (f"; {v['below_floor']} pole(s) below the damping floor, least damping "
                  f"{v['least_damping']:.2g}") if v.get("below_floor") else ""
@@ -137,6 +139,35 @@ def run_design(args: argparse.Namespace) -> int:
         print(f"  exhaustive enumeration: gap J_selected/J_best - 1 = {val['gap']:.3g}")
     print(f"  wrote {path}")
     return 0
+
+
+def realisation_summary(shipped: Problem, problem: Problem, design: Design) -> dict:
+    """:func:`compare_realisations` on the full model, or, when its loops are too large and
+    the problem has a ``[design_model]``, on the design model (``"on": "design model"``)."""
+    out = compare_realisations(shipped, design, own=problem)
+    if not out.get("skipped") or problem.design_modes is None:
+        return out
+    from fsf_opt.model.design_model import design_model
+
+    model = compare_realisations(design_model(shipped), design, own=design_model(problem))
+    return dict(model, on="design model", full_model_skipped=out["skipped"])
+
+
+def design_model_lines(design: Design) -> list[str]:
+    """What the ``[design_model]`` truncation a design was optimised on gave, and the gap
+    to the full model (whose ``J``, ``J_lqr`` and certificates are the ones reported)."""
+    dm = design.info.get("design_model")
+    if not isinstance(dm, dict):
+        return []
+    gap = dm.get("ratio_gap")
+    if gap is None:
+        full = "the full-model loop is unstable"
+    elif abs(gap) < INDEX_RTOL:
+        full = f"full model within the index accuracy ({INDEX_RTOL:g} relative)"
+    else:
+        full = f"full model {100 * gap:+.3g} %"
+    return [f"  designed on the {dm['modes']} lowest of {dm['full_n_dof']} modes "
+            f"([design_model]): J/J_lqr = {dm['ratio']:.6g} there; {full}"]
 
 
 def verification_summary(problem: Problem, design: Design) -> dict:

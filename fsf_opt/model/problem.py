@@ -97,6 +97,7 @@ class Problem:
     source: str = ""
     path: str = ""
     uncertainty: Any = None  # fsf_opt.model.uncertainty.Uncertainty ([uncertainty], issue 9)
+    design_modes: int | None = None  # [design_model] modes (fsf_opt.model.design_model)
 
     @property
     def elastic_stiffness(self) -> np.ndarray:
@@ -258,7 +259,7 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
     if not isinstance(data, dict):
         raise ProblemFileError("a problem must be a TOML table")
     known = {"name", "title", "source", "structure", "calibration", "fractional", "weights",
-             "sensors", "baseline", "realisation", "family", "uncertainty"}
+             "sensors", "baseline", "realisation", "family", "uncertainty", "design_model"}
     extra = set(data) - known
     if extra:
         raise ProblemFileError(f"unknown top-level key(s) {', '.join(sorted(extra))}; known: "
@@ -292,6 +293,8 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
                             ssec=ssec, structure=structure, zeta0=zeta, data=data, path=path,
                             calibrated=dict(zip(calib.names, calib.parameters, strict=True))
                             if calib else {})
+    design_modes = ps.parse_design_modes(data.get("design_model"), structure, x0,
+                                         unc is not None)
     return Problem(name=str(data.get("name", name)), title=str(data.get("title", name)),
                    structure=structure, n=n, Q=Q, R=R, X0_spec=x0, damping_ratio=zeta,
                    candidates=cand, orders=orders, budget=budget, baseline=base,
@@ -299,7 +302,7 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
                    sections=ps.sections(rsec.get("sections", 9)),
                    rolloff=parse_rolloff(rsec.get("rolloff")),
                    calibration=calib, source=str(data.get("source", "")), path=path,
-                   uncertainty=unc)
+                   uncertainty=unc, design_modes=design_modes)
 
 
 def _structure(data: dict, base_dir: Path) -> tuple[Structure, Calibration | None]:

@@ -292,3 +292,43 @@ def with_name(s: Structure, name: str) -> Structure:
     return s._evolve(name=str(name))
 
 
+#: Fewest modes a ``[design_model]`` may keep.
+MIN_DESIGN_MODES = 2
+
+
+def parse_design_modes(sec: object, structure: Structure, x0: object,
+                       uncertain: bool) -> int | None:
+    """``[design_model] modes`` of a problem file, checked (``None`` without the section;
+    :mod:`fsf_opt.model.design_model`).
+
+    Raises
+    ------
+    ProblemFileError
+        The section is not a table, has unknown fields, or ``modes`` is not an integer.
+    InputError
+        ``modes`` outside ``[2, N - 1]``; an ``X0`` other than ``"modal"``, a viscoelastic
+        structure or an ``[uncertainty]`` box (the truncation keeps none of them exactly).
+    """
+    if sec is None:
+        return None
+    if not isinstance(sec, dict):
+        raise ProblemFileError("[design_model] must be a table, e.g. `modes = 60`")
+    extra = set(sec) - {"modes"}
+    if extra:
+        raise ProblemFileError(f"unknown field(s) in [design_model]: {', '.join(sorted(extra))};"
+                               " known: modes")
+    r = sec.get("modes")
+    if not isinstance(r, int) or isinstance(r, bool):
+        raise ProblemFileError(f"`design_model.modes` must be an integer number of modes; "
+                               f"got {r!r}")
+    N = structure.n_dof
+    if not MIN_DESIGN_MODES <= r < N:
+        raise InputError(f"`design_model.modes` must lie in [{MIN_DESIGN_MODES}, {N - 1}] (the "
+                         f"model has {N} modes; drop [design_model] to design on all); got {r}")
+    if x0 != "modal":
+        raise InputError("[design_model] needs `weights.X0 = \"modal\"` (unit energy per mode, "
+                         f"which the truncation keeps exactly); got {x0!r}")
+    if structure.is_viscoelastic or uncertain:
+        raise InputError("[design_model] is for elastic models without [uncertainty]: drop "
+                         "the section or the `K_V` term / the [uncertainty] box")
+    return r

@@ -30,6 +30,7 @@ def make_design(problem: Problem, method: str, *, budget: int | None = None,
     from fsf_opt.thesis.baseline import BASELINES
 
     t0 = time.perf_counter()
+    full, problem = problem, _design_problem(problem, method, progress)
     if method in BASELINES:
         design = timed_stage(progress, f"{method}: thesis design",
                              lambda: BASELINES[method](problem).design)
@@ -48,6 +49,11 @@ def make_design(problem: Problem, method: str, *, budget: int | None = None,
                                  scheduler=scheduler, progress=progress)
     design = timed_stage(progress, f"{method}: J and J_lqr on the realised loop",
                          lambda: _with_objective(problem, design))
+    if full is not problem:
+        design = timed_stage(progress, f"{method}: J and J_lqr on the full model "
+                             f"({full.structure.n_dof} DOFs)",
+                             lambda: _on_full_model(full, problem, design))
+        problem = full
     design = design.with_(problem=problem_reference(problem))
     solver = dict(design.solver)
     solver.setdefault("wall_s", time.perf_counter() - t0)
@@ -63,6 +69,35 @@ def problem_reference(problem: Problem) -> str:
     if path is None or path.parent == PROBLEM_DIR:
         return problem.name
     return str(path)
+
+
+def _design_problem(problem: Problem, method: str, progress) -> Problem:
+    """The problem a method designs on: its ``[design_model]`` truncation if it has one
+    (not for the full-state ``lqr``, which is the full model's CARE), else itself."""
+    if problem.design_modes is None or method == "lqr":
+        return problem
+    from fsf_opt.model.design_model import design_model
+
+    return timed_stage(progress, f"design model: the {problem.design_modes} lowest of "
+                       f"{problem.structure.n_dof} modes", lambda: design_model(problem))
+
+
+def _on_full_model(full: Problem, model: Problem, design: Design) -> Design:
+    """The design evaluated on the full model; the design model's values and the gap
+    ``(J/J_lqr)_full / (J/J_lqr)_model - 1`` go to ``info["design_model"]``."""
+    from fsf_opt.realised.evaluate import objective
+
+    own = design.objective
+    obj = objective(full, design)
+    gap = obj["ratio"] / own["ratio"] - 1.0 if obj["stable"] and own.get("stable") else None
+    info = dict(design.info, design_model={
+        "modes": full.design_modes, "n_dof": model.structure.n_dof,
+        "full_n_dof": full.structure.n_dof, "J": own["J"], "J_error": own["J_error"],
+        "J_lqr": own["J_lqr"], "ratio": own["ratio"], "stable": own["stable"],
+        "ratio_gap": gap,
+        "note": "designed on the lowest modes (sensor coordinates); J, J_lqr and the "
+                "certificates are the full model's"})
+    return design.with_(objective=obj, info=info)
 
 
 def _with_objective(problem: Problem, design: Design) -> Design:

@@ -100,15 +100,45 @@ def _modal_lqr(plant: Plant, Q, R, X0):
                    bracket={k: v for k, v in b.items() if k != "S"})
 
 
+_LQR_VALUES: dict[int, tuple[Problem, tuple[float, float]]] = {}
+
+
+def lqr_value(problem: Problem) -> tuple[float, float]:
+    """``(J_lqr, J_lqr_error)``: :func:`lqr_plant`'s, cached per problem object and, from
+    :data:`~fsf_opt.realised.lqr_store.STORE_STATES` plant states on, kept across runs by
+    :mod:`fsf_opt.realised.lqr_store` (a digest of the plant and weights names it)."""
+    from fsf_opt.realised import lqr_store
+
+    for cache in (_LQR_VALUES, _LQR_CACHE):
+        hit = cache.get(id(problem))
+        if hit is not None and hit[0] is problem:
+            v = hit[1]
+            return v if isinstance(v, tuple) else (float(v.J), float(v.J_error))
+    plant = realised_plant(problem)
+    if plant.n < lqr_store.STORE_STATES:
+        cost = lqr_plant(problem)
+        return float(cost.J), float(cost.J_error)
+    key = lqr_store.store_key(plant.A, plant.B, plant.weight(problem.Q), problem.R,
+                              plant.covariance(initial_covariance(problem)))
+    value = lqr_store.lookup(key)
+    if value is None:
+        cost = lqr_plant(problem)
+        value = (float(cost.J), float(cost.J_error))
+        lqr_store.remember(key, *value, meta={"problem": problem.name, "states": plant.n})
+    if len(_LQR_VALUES) >= _LQR_CACHE_SIZE:
+        _LQR_VALUES.clear()
+    _LQR_VALUES[id(problem)] = (problem, value)
+    return value
+
+
 def lqr_bound(problem: Problem) -> float:
-    """``J_lqr = trace(S X0)`` of full-state LQR on the realised plant (cached per problem
-    object, :func:`lqr_plant`)."""
-    return float(lqr_plant(problem).J)
+    """``J_lqr = trace(S X0)`` of full-state LQR on the realised plant (:func:`lqr_value`)."""
+    return lqr_value(problem)[0]
 
 
 def lqr_bound_error(problem: Problem) -> float:
     """Computed bound on the error of :func:`lqr_bound` (``LqrCost.J_error``)."""
-    return float(lqr_plant(problem).J_error)
+    return lqr_value(problem)[1]
 
 
 def loop_lqr(plant_lqr, n: int, scale: np.ndarray | None = None):

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["BRACKET_RTOL", "MODAL_LQR_STATES", "modal_lqr_bracket"]
+__all__ = ["BRACKET_RTOL", "MODAL_LQR_STATES", "BracketStalled", "modal_lqr_bracket"]
 
 #: Target relative width of the bracket ``(J_up - J_low) / J_low``.
 BRACKET_RTOL = 1e-6
@@ -38,6 +38,15 @@ BRACKET_RTOL = 1e-6
 MODAL_LQR_STATES = 1500
 #: Modes retained in the first round.
 FIRST_MODES = 64
+#: A doubling of the retained modes must cut ``mu_lo`` at least by this factor, or the
+#: bracket gives up (:class:`BracketStalled`) before its rounds cost more than the full
+#: CARE: on the cheap-control ``frame`` ``mu_lo`` went 8.5, 5.5, 3.5 at 64, 128, 256 modes,
+#: and the rounds up to 1024 modes took longer than the full CARE that followed.
+STALL_RATIO = 0.5
+
+
+class BracketStalled(ValueError):
+    """The bracket is not closing as modes are added (the caller solves the full CARE)."""
 
 
 def _mode_gramians(A: np.ndarray, Q: np.ndarray, N: int, modes: np.ndarray) -> np.ndarray:
@@ -116,6 +125,8 @@ def modal_lqr_bracket(A, B, Q, R, X0, N: int, *, rtol: float = BRACKET_RTOL,
     ------
     ValueError
         ``Q`` not positive definite, ``A`` not of ``2N`` states, or an undamped mode.
+    BracketStalled
+        ``mu_lo`` fell by less than :data:`STALL_RATIO` when the modes were doubled.
     """
     if A.shape[0] != 2 * N:
         raise ValueError("modal_lqr_bracket needs a plant of 2N modal states")
@@ -139,6 +150,10 @@ def modal_lqr_bracket(A, B, Q, R, X0, N: int, *, rtol: float = BRACKET_RTOL,
                        "J_up": J_up})
         if (J_up - J_low) <= rtol * J_low or r == N:
             break
+        if len(rounds) >= 2 and mu_lo > STALL_RATIO * rounds[-2]["mu_lo"]:
+            raise BracketStalled(f"the modal LQR bracket does not close: mu_lo = "
+                                 f"{rounds[-2]['mu_lo']:.3g}, {mu_lo:.3g} with "
+                                 f"{rounds[-2]['modes']}, {r} modes")
         r = min(N, 2 * r)
     return {"J_low": J_low, "J_up": J_up, "S": S, "modes": r, "rounds": rounds,
             "trace_S_X0": trace}

@@ -347,4 +347,7 @@ def format_realisations(summary: dict) -> list[str]:
     """Report lines: one per variant, then the verdict (:func:`dependence_verdict`)."""
     lines = [f"    {r['name']} ({_where(r)}): {describe_variant(r)}"
              for r in summary["variants"]]
+    if summary.get("on"):  # fsf_opt.commands.design.realisation_summary
+        lines.insert(0, f"    on the {summary['on']} (full model: "
+                        f"{summary.get('full_model_skipped', 'not evaluated')})")
     return lines + ["    " + dependence_verdict(summary)]
