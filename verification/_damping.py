@@ -89,6 +89,10 @@ def damping_report(problem: Problem, design: Design, loops: dict, floor: float, 
     om = np.array([md["frequency_rad_s"] for md in modes])
     out: dict = {"floor": float(floor), "loops": {}}
     for name, cert in loops.items():
+        if cert.details.get("nyquist") is not None:
+            if name in ("ideal", "realised") and cert.certified:
+                out["loops"][name] = _bracket_entry(cert.details["nyquist"], floor)
+            continue
         kind = "ideal" if name == "ideal" else "realised"
         s, zeta = physical_damping(cert.eigenvalues, kind, m)
         if name not in ("ideal", "realised") or s.size == 0 or not cert.stable:
@@ -107,11 +111,35 @@ def damping_report(problem: Problem, design: Design, loops: dict, floor: float, 
     return out
 
 
+def _bracket_entry(ny: dict, floor: float) -> dict:
+    """The damping entry of a loop certified by the modal Nyquist count
+    (:mod:`verification._nyquist_cert`): ``least_damping`` is the proved lower end of the
+    bracket, ``least_damping_upper`` its upper end (``None``: no pole found below the
+    top of the search), ``marginal`` one entry with the proved count below the floor."""
+    lo, hi = ny["damping_bracket"]
+    marg = []
+    if ny["floor_count"]:
+        marg.append({"count": int(ny["floor_count"]), "damping_below": float(floor),
+                     "frequency_rad_s": None, "damping": None, "nearest_fe_mode": None,
+                     "reasons": ["counted by the argument principle (locations not computed)"]})
+    return {"least_damping": float(lo), "least_damping_upper": hi, "at_frequency_rad_s": None,
+            "marginal": marg, "bracket": True}
+
+
 def marginal_text(report: dict) -> list[str]:
     """Plain-language findings for the loops below the floor."""
     lines = []
     for name, rep in report["loops"].items():
         if not rep["marginal"]:
+            continue
+        if rep.get("bracket"):
+            n = rep["marginal"][0]["count"]
+            top = rep["least_damping_upper"]
+            lines.append(
+                f"The {name} loop is MARGINAL: stable, but the argument principle counts {n} "
+                f"physical pole(s) (both of each conjugate pair) with a damping ratio below "
+                f"the required {report['floor']:.3g} (least damping in "
+                f"[{rep['least_damping']:.3g}, {top:.3g}]).")
             continue
         shown = "; ".join(
             f"{md['frequency_rad_s']:.5g} rad/s, zeta {md['damping']:.2g} (FE mode "

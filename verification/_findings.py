@@ -102,6 +102,8 @@ def _finding(
         else f"The realised loop ({n} states; Oustaloup band [{band[0]:g}, {band[1]:g}] rad/s, "
         f"{sections} sections{roll})"
     )
+    if cert.details.get("nyquist") is not None:
+        return _nyquist_text(what, cert)
     if cert.verdict == "certified":
         margin = (
             f"angular margin {cert.margin_rad:.3g} rad" if name == "ideal" else _regional_text(cert)
@@ -134,3 +136,21 @@ def _regional_text(cert: Certificate) -> str:
         if isinstance(r, dict) and r.get("eigen") is not None:
             parts.append(f"{label} {r['eigen']:.3g}")
     return ", ".join(parts) or f"angular margin {cert.margin_rad:.3g} rad"
+
+
+def _nyquist_text(what: str, cert: Certificate) -> str:
+    """The finding of a loop certified by the modal Nyquist count (no eigenvalues)."""
+    ny, ch = cert.details["nyquist"], cert.checks
+    how = (f"the argument principle (modal Nyquist count of det(I + G* P(s)) over "
+           f"{ch.get('segments')} proved segments)")
+    if cert.verdict == "unstable":
+        return (f"{what} is UNSTABLE: {how} finds {ch.get('winding_count_rhp')} closed-loop "
+                "pole(s) in the right half plane (their locations are not computed on this "
+                "path).")
+    if cert.verdict == "certified":
+        lo, hi = ny["damping_bracket"]
+        least = (f"least damping ratio in [{lo:.3g}, {hi:.3g}]" if hi is not None else
+                 f"least damping ratio at least {lo:.3g} (the search stops there, below the "
+                 f"least open-loop damping {ny['least_open_loop_damping']:.3g})")
+        return f"{what} is CERTIFIED stable by {how}: {least}."
+    return f"{what}: INCONCLUSIVE ({how} not completed). {_sentence(cert.reason)}"

@@ -61,14 +61,14 @@ NYQUIST_IDEAL_STATES = 3000
 #: its largest diagonal entry.
 DIAGONAL_RTOL = 1e-10
 #: Bisection steps of the least-damping bracket.
-BISECTION_STEPS = 3
+BISECTION_STEPS = 5
 #: The bracket's top is at most this fraction of the least open-loop damping ratio.
 TOP_FRACTION = 0.9
 #: Wall-time budget of one loop's counts (s).
 LOOP_BUDGET_S = 300.0
 
 
-def _modal_data(problem: Problem) -> dict:
+def modal_data(problem: Problem) -> dict:
     """``w``, ``c``, ``phi`` and the residuals of the modal basis."""
     from fsf_opt.model.normal_modes import modal_basis
 
@@ -90,7 +90,7 @@ def not_applicable(problem: Problem, floor: float = 0.0, data: dict | None = Non
     s = problem.structure
     if s.is_viscoelastic:
         return "the structure is viscoelastic"
-    d = data or _modal_data(problem)
+    d = data or modal_data(problem)
     if d["offdiag"] > DIAGONAL_RTOL:
         return f"Phi' C Phi is not diagonal (off-diagonal {d['offdiag']:.2g} relative)"
     if not np.all(d["k"] > 0):
@@ -108,7 +108,7 @@ def modal_loop(problem: Problem, design: Design, kind: str, n_states: int,
                data: dict | None = None) -> ModalLoop:
     """The :class:`~verification._nyquist_bounds.ModalLoop` of one loop of ``design``."""
     s = problem.structure
-    d = data or _modal_data(problem)
+    d = data or modal_data(problem)
     phi, k, c = d["phi"], d["k"], d["c"]
     idx = [s.dof_index(ch.dof) for ch in design.channels]
     B = phi.T @ s.D
@@ -134,8 +134,11 @@ def _factors(problem: Problem, order: float) -> tuple:
     if f.rolloff is not None:
         wk = f.rolloff.corners()
         kap, rho, pi = kap + [np.zeros(wk.size)], rho + [wk], pi + [-wk]
-    cat = (lambda xs: np.concatenate(xs) if xs else np.zeros(0))
-    return (int(f.input == VELOCITY), float(g), cat(kap), cat(rho), cat(pi))
+    return (int(f.input == VELOCITY), float(g), _cat(kap), _cat(rho), _cat(pi))
+
+
+def _cat(xs: list) -> np.ndarray:
+    return np.concatenate(xs) if xs else np.zeros(0)
 
 
 def _count(loop, zeta, deadline, runs) -> Winding:
@@ -170,8 +173,8 @@ def _bracket(loop, floor, ztop, deadline, runs):
 
 
 def nyquist_certificate(problem: Problem, design: Design, kind: str, *, n_states: int,
-                        m: int, floor: float = 0.0, budget_s: float = LOOP_BUDGET_S
-                        ) -> Certificate:
+                        m: int, floor: float = 0.0, budget_s: float = LOOP_BUDGET_S,
+                        data: dict | None = None) -> Certificate:
     """The modal Nyquist :class:`~verification._certificate.Certificate` of one loop.
 
     Parameters
@@ -182,6 +185,8 @@ def nyquist_certificate(problem: Problem, design: Design, kind: str, *, n_states
         State dimension of the loop (reported only).
     floor
         The damping floor; the count below it decides *marginal*.
+    data
+        :func:`modal_data` of ``problem``, if already computed.
 
     Raises
     ------
@@ -189,7 +194,7 @@ def nyquist_certificate(problem: Problem, design: Design, kind: str, *, n_states
         The structure does not qualify (:func:`not_applicable`).
     """
     t0 = time.perf_counter()
-    data = _modal_data(problem)
+    data = data or modal_data(problem)
     why = not_applicable(problem, floor, data)
     if why:
         raise InputError(f"the modal Nyquist certificate does not apply: {why}")
@@ -219,10 +224,11 @@ def _assemble(kind, m, w0, cf, lo, hi, floor, runs, data, loop, zmin, wall) -> C
         reason = ("no pole in the right half plane (proved), but the count below the damping "
                   f"floor {floor:g} was not proved: {runs[-1].reason}")
     else:
-        top = "none found" if hi is None else f"{hi:.3g}"
+        least = (f"least damping ratio in [{lo:.3g}, {hi:.3g}]" if hi is not None else
+                 f"least damping ratio at least {lo:.3g} (the search stops at {TOP_FRACTION} "
+                 f"x the least open-loop damping {zmin:.3g})")
         reason = (f"no pole in the closed right half plane (proved winding count 0); "
-                  f"{cf} pole(s) below the floor {floor:g}; least damping ratio in "
-                  f"[{lo:.3g}, {top}]")
+                  f"{cf} pole(s) below the floor {floor:g}; {least}")
     verdict = "inconclusive" if not decided or (stable and not certified) else (
         "certified" if certified else "unstable")
     margin = math.asin(lo) / (m if kind == "ideal" else 1) if lo is not None else float("nan")

@@ -34,6 +34,7 @@ from ._findings import (
     _spillover_findings,
     _unique_upper,
 )
+from ._loop_route import LoopRoute, ideal_size, realised_size
 
 LOOPS = ("ideal", "realised", "both", "sampled")
 
@@ -138,6 +139,7 @@ def certify_design(
     sampled: dict | None = None,
     min_damping: float | None = None,
     robust_cpu: float = 60.0,
+    nyquist: bool | None = None,
 ) -> DesignCertificate:
     """Certify the loops of ``design`` on ``problem`` (see module docstring).
 
@@ -160,6 +162,12 @@ def certify_design(
     samples, seed, scheduler
         Monte-Carlo samples inside the polytope for the eigen evidence, run on Dask
         (:func:`verification.montecarlo.monte_carlo_robustness`).
+    nyquist
+        The modal Nyquist certificate (:mod:`verification._nyquist_cert`) for the ideal and
+        realised loops: ``None`` (default) uses it when the structure qualifies and the loop
+        is larger than :data:`~verification._nyquist_cert.NYQUIST_IDEAL_STATES` /
+        :data:`~verification._nyquist_cert.NYQUIST_REALISED_STATES` states, ``True`` forces
+        it (``InputError`` if the structure does not qualify), ``False`` never uses it.
 
     Raises
     ------
@@ -174,7 +182,9 @@ def certify_design(
     loops: dict = {}
     unstable: dict = {}
     findings: list[str] = []
-    A_ideal, m = ideal_loop_matrix(problem, design)
+    n_ideal, m = ideal_size(problem, design)
+    floor = _floor(problem, min_damping)
+    route = LoopRoute(problem, nyquist, floor)
     if loop == "sampled" and not (sampled or {}).get("rate"):
         raise InputError("`--rate` is required with `--loop sampled`")
     if loop == "sampled":
@@ -182,13 +192,22 @@ def certify_design(
 
         check_rate(sampled["rate"])
     if loop in ("ideal", "both", "sampled"):
-        say(f"ideal loop: {A_ideal.shape[0]} states, order 1/{m}")
-        loops["ideal"], unstable["ideal"], text = _ideal_part(problem, A_ideal, m,
-                                                              solver_options)
+        say(f"ideal loop: {n_ideal} states, order 1/{m}")
+        if route.modal("ideal", n_ideal):
+            loops["ideal"], unstable["ideal"], text = route.part(design, "ideal", n_ideal, m,
+                                                                 say)
+        else:
+            loops["ideal"], unstable["ideal"], text = _ideal_part(
+                problem, ideal_loop_matrix(problem, design)[0], m, solver_options)
         findings.append(text)
     if loop in ("realised", "both", "sampled"):
-        loops["realised"], unstable["realised"], text = _realised_part(
-            problem, design, solver_options, say)
+        n_real = realised_size(problem, design)
+        if route.modal("realised", n_real):
+            loops["realised"], unstable["realised"], text = route.part(
+                design, "realised", n_real, m, say)
+        else:
+            loops["realised"], unstable["realised"], text = _realised_part(
+                problem, design, solver_options, say)
         findings.append(text)
     meta: dict = {}
     if loop == "sampled":
@@ -205,7 +224,6 @@ def certify_design(
     findings += _spillover_findings(design, unstable)
     from ._damping import damping_report, marginal_text
 
-    floor = _floor(problem, min_damping)
     damping = damping_report(problem, design, loops, floor, m)
     findings += marginal_text(damping)
     box = _robust_box_part(problem, design, robust, loop, floor, robust_cpu, samples, seed, say,

@@ -38,7 +38,7 @@ def markdown(
     ]
     for name, c in cert.loops.items():
         lines.append(
-            f"| {name} | {c.eigenvalues.size} | {c.order:.4g} | {c.verdict} | "
+            f"| {name} | {_states(c)} | {c.order:.4g} | {c.verdict} | "
             f"{_eigen_word(c)} | "
             f"{'verified' if c.certified else 'none'} | {c.method} | "
             f"{c.margin_rad:.3e} | {c.distance_margin:.3e} | {c.wall_s:.2f} |"
@@ -121,9 +121,19 @@ GLOSSARY = (
      "parameter box; it covers their convex hull."),
     ("re-check", "numpy recomputes the smallest eigenvalue of the (realified) X and the "
      "largest eigenvalue of the LMI, each against an explicit relative margin."),
+    ("argument principle (modal Nyquist)", "for a structure with an exact modal plant: the "
+     "number of closed-loop poles with damping below a level is the proved winding number "
+     "of det(I + G* P(s)) along the sector's boundary; no eigenvalues are computed, the "
+     "least damping ratio is a proved bracket."),
     ("certified / unstable / inconclusive", "re-checked certificate and stable eigen test / "
      "eigen test finds a growing mode / eigen-stable but no certificate verified."),
 )
+
+
+def _states(c) -> int:
+    """A loop's state count: its eigenvalues, or the modal Nyquist path's recorded size."""
+    ny = c.details.get("nyquist")
+    return ny["n_states"] if ny is not None and not c.eigenvalues.size else c.eigenvalues.size
 
 
 def _eigen_word(c) -> str:
@@ -156,7 +166,9 @@ def pole_map_png(cert: DesignCertificate) -> bytes:
     ax1, ax2 = fig.subplots(1, 2)
     m = cert.base_order.denominator
     ideal = cert.loops.get("ideal")
-    if ideal is not None:
+    if _nyquist_loops(cert) and not (ideal is not None and ideal.eigenvalues.size):
+        _nyquist_panel(ax1, cert)
+    if ideal is not None and ideal.eigenvalues.size:
         lam = ideal.eigenvalues
         q = 1.0 / m
         r = max(float(np.max(np.abs(lam))), 1e-12) * 1.1
@@ -188,13 +200,16 @@ def pole_map_png(cert: DesignCertificate) -> bytes:
         s = principal**m
         ax2.plot(s.real, s.imag, "o", mfc="none", mec="b", ms=7,
                  label="ideal: s = lambda^n (principal sheet)")
-    else:
+    elif not _nyquist_loops(cert):
         ax1.set_axis_off()
         ax1.text(0.5, 0.5, "ideal loop not certified in this run", ha="center")
     real = cert.loops.get("realised")
-    if real is not None:
+    if real is not None and real.eigenvalues.size:
         ev = real.eigenvalues
         ax2.plot(ev.real, ev.imag, "g+", ms=5, label="realised loop eigenvalues")
+    if not any(c.eigenvalues.size for c in cert.loops.values()):
+        ax2.text(0.5, 0.5, "no eigenvalues computed\n(modal Nyquist count)", ha="center",
+                 transform=ax2.transAxes)
     # the mode lists hold one pole of each conjugate pair: mark both
     grow = [complex(md["s_real"], md["s_imag"]) for ms in cert.unstable_modes.values()
             for md in ms]
@@ -210,13 +225,37 @@ def pole_map_png(cert: DesignCertificate) -> bytes:
     ax2.set_title("physical poles, s-plane (symlog axes)")
     ax2.set_xlabel("Re s (1/s)")
     ax2.set_ylabel("Im s (rad/s)")
-    ax2.legend(fontsize=7, loc="lower left")
+    if ax2.get_legend_handles_labels()[0]:
+        ax2.legend(fontsize=7, loc="lower left")
     fig.suptitle(f"{cert.problem} ({cert.method}): {cert.verdict}")
     # fixed margins: tight_layout would render the figure once more just to measure it
     fig.subplots_adjust(left=0.07, right=0.985, bottom=0.11, top=0.88, wspace=0.25)
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     return buf.getvalue()
+
+
+def _nyquist_loops(cert: DesignCertificate) -> dict:
+    """The loops certified by the modal Nyquist count that carry a sampled curve."""
+    return {name: c.details["nyquist"]["curve"] for name, c in cert.loops.items()
+            if (c.details.get("nyquist") or {}).get("curve")}
+
+
+def _nyquist_panel(ax, cert: DesignCertificate) -> None:
+    """``f(i w) = det(I + G* P(i w))``, ``w >= 0``, of the modal Nyquist loops, radially
+    compressed (``log10(1 + |f|)``) so that every decade shows; the origin is marked."""
+    for (name, cv), style in zip(_nyquist_loops(cert).items(), ("b-", "g-"), strict=False):
+        f = np.asarray(cv["f_re"], float) + 1j * np.asarray(cv["f_im"], float)
+        mag = np.abs(f)
+        z = np.where(mag > 0, np.log10(1 + mag) * f / np.where(mag > 0, mag, 1), 0)
+        ax.plot(z.real, z.imag, style, lw=0.8, label=f"{name}: f(i w), w >= 0")
+        ax.plot(z.real, -z.imag, style, lw=0.4, alpha=0.5)
+    ax.plot([0], [0], "r+", ms=12, mew=2, label="origin (winding counts unstable poles)")
+    ax.set_title("modal Nyquist: det(I + G* P(i w)), radius log10(1 + |f|)")
+    ax.set_xlabel("Re (compressed)")
+    ax.set_ylabel("Im (compressed)")
+    ax.legend(fontsize=7, loc="lower left")
+    ax.set_aspect("equal", adjustable="datalim")
 
 
 def _sparse_symlog_ticks(axis, linthresh: float, *, max_ticks: int) -> None:
