@@ -31,7 +31,7 @@ Floating point is accounted for explicitly: the computed ``T`` carries the radiu
 ``eta * sum_j |a_kjl| |g_j|`` with ``eta = 2 (N + 6) u + 10 u (1 + max_j (r + w_j)^2 |g_j|)``
 (summation of ``N`` terms, plus the relative error of each ``g_j`` from the subtractions
 ``s - p_j``), each channel factor its own first-order radius, the determinant of an
-``m x m`` matrix ``4 m^2 u ||F||^m``; every bound is further multiplied by
+``m x m`` matrix ``16 m^2 u ||F||^m`` (LU with partial pivoting, ``m`` small); every bound is further multiplied by
 ``1 + SLACK`` (``SLACK = 1e-9``, far above the ``~N u ~ 1e-13`` rounding of the bound
 sums themselves).  The modal basis ``Phi`` (``eigh``) is taken as exact; its residual is
 recorded by :mod:`verification._nyquist_cert`.
@@ -139,8 +139,8 @@ def channel_values(loop: ModalLoop, r: np.ndarray, theta: float
             den = s[:, None] - pi[None, :]
             q = rho[None, :] / den
             phi = kappa[None, :] + q
-            rel = rel + np.sum(3 * U + np.abs(q) / np.abs(phi)
-                               * (U * (r[:, None] + np.abs(pi)) / np.abs(den) + 2 * U), axis=1)
+            rel = rel + np.sum(4 * U + np.abs(q) / np.abs(phi)
+                               * (U * (r[:, None] + np.abs(pi)) / np.abs(den) + 4 * U), axis=1)
             val = val * np.prod(phi, axis=1)
         hs.append(val)
         errs.append(rel * np.abs(val))
@@ -252,7 +252,7 @@ def point_values(loop: ModalLoop, r: np.ndarray, theta: float) -> PointValues:
         Gabs, np.abs(P), m, p) + 2 * U
     f = np.linalg.det(F) if m > 1 else F[:, 0, 0]
     nu = _fro(F) * (1 + 4 * U * (m + 2))
-    rad = (_det_grow(nu, er, m) + 4 * m * m * U * (nu + er) ** m) * (1 + SLACK)
+    rad = (_det_grow(nu, er, m) + 16 * m * m * U * (nu + er) ** m) * (1 + SLACK)
     good = np.isfinite(f) & (f != 0)
     Z = np.zeros_like(F)
     Z[good] = np.linalg.inv(F[good])
