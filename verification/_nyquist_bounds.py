@@ -25,13 +25,20 @@ segment ``[r_a, r_b]`` (length ``L``) and a base point ``s_0`` (either end):
   factor ``kappa + rho/(s - pi)`` moves by at most ``|rho| L / (d_pi |s_0 - pi|)``; a
   product moves by at most ``prod(|x_i| + d_i) - prod |x_i|`` (telescoping);
 * ``|det(X + E) - det X| <= (||X|| + ||E||)^m - ||X||^m`` (spectral norm, Ipsen and Rehman
-  2008, Cor. 2.14), with ``||.||_2 <= ||.||_F`` and ``|(G* E)_il| <= sum_k |G_ik| |E_kl|``.
+  2008, Cor. 2.14), with ``||.||_2 <= ||.||_F`` and ``|(Y E)_il| <= sum_k |Y_ik| |E_kl|``.
+  It is applied to ``Z F(s)`` with ``Z`` the computed inverse of ``F(s_0) = I + G* P(s_0)``
+  (any ``Z`` will do: ``det Z`` cancels): with ``e0 >= ||Z F(s_0) - I||`` and ``kappa >=
+  ||Z G* (P(s) - P(s_0))||``, ``|f(s) - f(s_0)| < |f(s_0)|`` follows from ``(1 + e0 +
+  kappa)^m - (1 + e0)^m < (1 - e0)^m``.  Preconditioning matters: near a resonance
+  ``G* P`` is dominated by one rank-one modal term, ``F`` is ill-conditioned, and the bound
+  applied to ``F`` itself needed ten times more segments (a 16-mode beam: 22764 vs 2252).
 
 Floating point is accounted for explicitly: the computed ``T`` carries the radius
 ``eta * sum_j |a_kjl| |g_j|`` with ``eta = 2 (N + 6) u + 10 u (1 + max_j (r + w_j)^2 |g_j|)``
 (summation of ``N`` terms, plus the relative error of each ``g_j`` from the subtractions
 ``s - p_j``), each channel factor its own first-order radius, the determinant of an
-``m x m`` matrix ``16 m^2 u ||F||^m`` (LU with partial pivoting, ``m`` small); every bound is further multiplied by
+``m x m`` matrix ``16 m^2 u ||F||^m`` (LU with partial pivoting, ``m`` small); every
+bound is further multiplied by
 ``1 + SLACK`` (``SLACK = 1e-9``, far above the ``~N u ~ 1e-13`` rounding of the bound
 sums themselves).  The modal basis ``Phi`` (``eigh``) is taken as exact; its residual is
 recorded by :mod:`verification._nyquist_cert`.

@@ -10,6 +10,13 @@
 - optionally the **robust** evidence over the ``+-p %`` polytope of ``M``, ``K``
   and ``K_V`` (:func:`verification.certify_common`).
 
+A structure with an exact modal plant gets, for a loop above
+:data:`~verification._nyquist_cert.NYQUIST_IDEAL_STATES` /
+:data:`~verification._nyquist_cert.NYQUIST_REALISED_STATES` states (or always with
+``nyquist=True``), the modal Nyquist certificate instead
+(:mod:`verification._nyquist_cert`, routed by :mod:`verification._loop_route`): a proved
+argument-principle count, no eigenvalues.
+
 Unstable eigenvalues are mapped to physical poles ``s = lambda^m`` (ideal loop) or
 ``s = lambda`` (realised loop) and to the nearest open-loop FE mode.
 """
