@@ -189,7 +189,7 @@ def certify_design(
     loops: dict = {}
     unstable: dict = {}
     findings: list[str] = []
-    n_ideal, m = ideal_size(problem, design)
+    m = ideal_size(problem, design)[1]
     floor = _floor(problem, min_damping)
     route = LoopRoute(problem, nyquist, floor)
     if loop == "sampled" and not (sampled or {}).get("rate"):
@@ -198,23 +198,10 @@ def certify_design(
         from fsf_opt.realised.discrete import check_rate
 
         check_rate(sampled["rate"])
-    if loop in ("ideal", "both", "sampled"):
-        say(f"ideal loop: {n_ideal} states, order 1/{m}")
-        if route.modal("ideal", n_ideal):
-            loops["ideal"], unstable["ideal"], text = route.part(design, "ideal", n_ideal, m,
-                                                                 say)
-        else:
-            loops["ideal"], unstable["ideal"], text = _ideal_part(
-                problem, ideal_loop_matrix(problem, design)[0], m, solver_options)
-        findings.append(text)
-    if loop in ("realised", "both", "sampled"):
-        n_real = realised_size(problem, design)
-        if route.modal("realised", n_real):
-            loops["realised"], unstable["realised"], text = route.part(
-                design, "realised", n_real, m, say)
-        else:
-            loops["realised"], unstable["realised"], text = _realised_part(
-                problem, design, solver_options, say)
+    kinds = [k for k in ("ideal", "realised") if loop in (k, "both", "sampled")]
+    for kind in kinds:
+        loops[kind], unstable[kind], text = _loop_part(problem, design, kind, route, m,
+                                                       solver_options, say)
         findings.append(text)
     meta: dict = {}
     if loop == "sampled":
@@ -256,6 +243,21 @@ def certify_design(
         damping=damping,
         robust_box=None if box is None else box[0],
     )
+
+
+def _loop_part(problem, design, kind, route, m, solver_options, say) -> tuple:
+    """``(certificate, unstable modes, finding)`` of the ideal or realised loop, by the
+    modal Nyquist count or the dense certificate (:class:`~._loop_route.LoopRoute`)."""
+    if kind == "ideal":
+        n = ideal_size(problem, design)[0]
+        say(f"ideal loop: {n} states, order 1/{m}")
+    else:
+        n = realised_size(problem, design)
+    if route.modal(kind, n):
+        return route.part(design, kind, n, m, say)
+    if kind == "ideal":
+        return _ideal_part(problem, ideal_loop_matrix(problem, design)[0], m, solver_options)
+    return _realised_part(problem, design, solver_options, say)
 
 
 def _ideal_part(problem, A_ideal, m, solver_options) -> tuple:
