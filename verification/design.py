@@ -10,6 +10,13 @@
 - optionally the **robust** evidence over the ``+-p %`` polytope of ``M``, ``K``
   and ``K_V`` (:func:`verification.certify_common`).
 
+A structure with an exact modal plant gets, for a loop above
+:data:`~verification._nyquist_cert.NYQUIST_IDEAL_STATES` /
+:data:`~verification._nyquist_cert.NYQUIST_REALISED_STATES` states (or always with
+``nyquist=True``), the modal Nyquist certificate instead
+(:mod:`verification._nyquist_cert`, routed by :mod:`verification._loop_route`): a proved
+argument-principle count, no eigenvalues.
+
 Unstable eigenvalues are mapped to physical poles ``s = lambda^m`` (ideal loop) or
 ``s = lambda`` (realised loop) and to the nearest open-loop FE mode.
 """
@@ -34,6 +41,7 @@ from ._findings import (
     _spillover_findings,
     _unique_upper,
 )
+from ._loop_route import LoopRoute, ideal_size, realised_size
 
 LOOPS = ("ideal", "realised", "both", "sampled")
 
@@ -138,6 +146,7 @@ def certify_design(
     sampled: dict | None = None,
     min_damping: float | None = None,
     robust_cpu: float = 60.0,
+    nyquist: bool | None = None,
 ) -> DesignCertificate:
     """Certify the loops of ``design`` on ``problem`` (see module docstring).
 
@@ -160,6 +169,12 @@ def certify_design(
     samples, seed, scheduler
         Monte-Carlo samples inside the polytope for the eigen evidence, run on Dask
         (:func:`verification.montecarlo.monte_carlo_robustness`).
+    nyquist
+        The modal Nyquist certificate (:mod:`verification._nyquist_cert`) for the ideal and
+        realised loops: ``None`` (default) uses it when the structure qualifies and the loop
+        is larger than :data:`~verification._nyquist_cert.NYQUIST_IDEAL_STATES` /
+        :data:`~verification._nyquist_cert.NYQUIST_REALISED_STATES` states, ``True`` forces
+        it (``InputError`` if the structure does not qualify), ``False`` never uses it.
 
     Raises
     ------
@@ -174,21 +189,19 @@ def certify_design(
     loops: dict = {}
     unstable: dict = {}
     findings: list[str] = []
-    A_ideal, m = ideal_loop_matrix(problem, design)
+    m = ideal_size(problem, design)[1]
+    floor = _floor(problem, min_damping)
+    route = LoopRoute(problem, nyquist, floor)
     if loop == "sampled" and not (sampled or {}).get("rate"):
         raise InputError("`--rate` is required with `--loop sampled`")
     if loop == "sampled":
         from fsf_opt.realised.discrete import check_rate
 
         check_rate(sampled["rate"])
-    if loop in ("ideal", "both", "sampled"):
-        say(f"ideal loop: {A_ideal.shape[0]} states, order 1/{m}")
-        loops["ideal"], unstable["ideal"], text = _ideal_part(problem, A_ideal, m,
-                                                              solver_options)
-        findings.append(text)
-    if loop in ("realised", "both", "sampled"):
-        loops["realised"], unstable["realised"], text = _realised_part(
-            problem, design, solver_options, say)
+    kinds = [k for k in ("ideal", "realised") if loop in (k, "both", "sampled")]
+    for kind in kinds:
+        loops[kind], unstable[kind], text = _loop_part(problem, design, kind, route, m,
+                                                       solver_options, say)
         findings.append(text)
     meta: dict = {}
     if loop == "sampled":
@@ -205,7 +218,6 @@ def certify_design(
     findings += _spillover_findings(design, unstable)
     from ._damping import damping_report, marginal_text
 
-    floor = _floor(problem, min_damping)
     damping = damping_report(problem, design, loops, floor, m)
     findings += marginal_text(damping)
     box = _robust_box_part(problem, design, robust, loop, floor, robust_cpu, samples, seed, say,
@@ -231,6 +243,21 @@ def certify_design(
         damping=damping,
         robust_box=None if box is None else box[0],
     )
+
+
+def _loop_part(problem, design, kind, route, m, solver_options, say) -> tuple:
+    """``(certificate, unstable modes, finding)`` of the ideal or realised loop, by the
+    modal Nyquist count or the dense certificate (:class:`~._loop_route.LoopRoute`)."""
+    if kind == "ideal":
+        n = ideal_size(problem, design)[0]
+        say(f"ideal loop: {n} states, order 1/{m}")
+    else:
+        n = realised_size(problem, design)
+    if route.modal(kind, n):
+        return route.part(design, kind, n, m, say)
+    if kind == "ideal":
+        return _ideal_part(problem, ideal_loop_matrix(problem, design)[0], m, solver_options)
+    return _realised_part(problem, design, solver_options, say)
 
 
 def _ideal_part(problem, A_ideal, m, solver_options) -> tuple:
