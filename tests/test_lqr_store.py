@@ -13,7 +13,7 @@ from fsf_opt.realised import evaluate, lqr_store
 @pytest.fixture
 def store(tmp_path, monkeypatch):
     monkeypatch.setenv("FSF_OPT_CACHE", str(tmp_path))
-    monkeypatch.setattr(lqr_store, "STORE_STATES", 0)   # two_dof's 4-state plant qualifies
+    monkeypatch.setattr(lqr_store, "STORE_STATES", 0)   # two_dof qualifies
     return tmp_path
 
 

@@ -114,17 +114,17 @@ def lqr_value(problem: Problem) -> tuple[float, float]:
         if hit is not None and hit[0] is problem:
             v = hit[1]
             return v if isinstance(v, tuple) else (float(v.J), float(v.J_error))
-    plant = realised_plant(problem)
-    if plant.n < lqr_store.STORE_STATES:
+    s = problem.structure
+    n_plant = 2 * s.n_dof                   # modal states (filter states come on top)
+    if n_plant < lqr_store.STORE_STATES:
         cost = lqr_plant(problem)
         return float(cost.J), float(cost.J_error)
-    key = lqr_store.store_key(plant.A, plant.B, plant.weight(problem.Q), problem.R,
-                              plant.covariance(initial_covariance(problem)))
+    key = lqr_store.problem_key(problem)
     value = lqr_store.lookup(key)
     if value is None:
         cost = lqr_plant(problem)
         value = (float(cost.J), float(cost.J_error))
-        lqr_store.remember(key, *value, meta={"problem": problem.name, "states": plant.n})
+        lqr_store.remember(key, *value, meta={"problem": problem.name, "states": n_plant})
     if len(_LQR_VALUES) >= _LQR_CACHE_SIZE:
         _LQR_VALUES.clear()
     _LQR_VALUES[id(problem)] = (problem, value)

@@ -2,10 +2,11 @@
 
 ``J_lqr`` of a plant of thousands of states needs the full Newton-Kleinman CARE (minutes:
 the 4080-state ``frame``), and every ``design``, ``bench`` and ``certify`` of the same
-problem needs the same number.  From :data:`STORE_STATES` plant states on, the scalar
+problem needs the same number.  From :data:`STORE_STATES` modal plant states on, the scalar
 result ``(J_lqr, J_lqr_error)`` is kept in a small JSON file named by a SHA-256 digest of
-everything it depends on: the plant ``A``, ``B``, the weights ``Q``, ``R``, ``X0`` (their
-shapes and IEEE bytes) and :data:`STORE_VERSION` with the package version.  A changed
+everything it depends on (:func:`problem_key`: the model's matrices, the weights, the
+``X0`` spec; their shapes and IEEE bytes) and :data:`STORE_VERSION` with the package
+version.  A changed
 model, weight or solver gives a new name; nothing is ever looked up by problem name.
 
 The folder is ``$FSF_OPT_CACHE`` if set (an empty value or ``off`` turns the store off),
@@ -24,9 +25,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["STORE_STATES", "lookup", "remember", "store_dir", "store_key"]
+__all__ = ["STORE_STATES", "lookup", "problem_key", "remember", "store_dir", "store_key"]
 
-#: Plants from this many states on use the store.
+#: Plants from this many modal states (``2 N``) on use the store.
 STORE_STATES = 1500
 #: Bumped whenever the CARE or its error bound changes meaning.
 STORE_VERSION = 1
@@ -51,6 +52,23 @@ def store_key(*arrays: np.ndarray) -> str:
         h.update(repr(x.shape).encode())
         h.update(x.tobytes())
     return h.hexdigest()
+
+
+def problem_key(problem) -> str:
+    """:func:`store_key` of what a problem's ``J_lqr`` depends on: the structure's ``M``,
+    ``K``, ``C``, ``D`` (and ``K_V``, with ``b`` and the realisation's band and sections,
+    which shape a viscoelastic plant), the weights ``Q``, ``R`` and the ``X0`` spec.
+
+    These are the model as read (not the plant's derived matrices, whose last bits depend
+    on the BLAS thread count); a ``damping_ratio`` enters through ``C``, which the CLI and
+    the tests compute with one BLAS thread."""
+    s = problem.structure
+    spec = [repr(problem.X0_spec)]
+    arrays = [s.M, s.K, s.C, s.D, problem.Q, np.atleast_2d(problem.R)]
+    if s.is_viscoelastic:
+        arrays.append(s.K_V)
+        spec += [str(s.b), repr(tuple(problem.band)), str(problem.sections)]
+    return store_key(np.frombuffer("|".join(spec).encode(), dtype=np.uint8), *arrays)
 
 
 def _path(key: str) -> Path | None:
