@@ -210,7 +210,7 @@ class BoxResult:
 
 def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
               max_boxes: int = 400, max_cpu: float = 60.0, second_order: bool = True,
-              hybrid: bool = False) -> BoxResult:
+              hybrid: bool = False, infer: bool = True) -> BoxResult:
     """Prove ``|arg lambda(A(q))| >= theta`` for every ``q`` in ``[lo, hi]`` by branch and
     bound (module docstring); unproved sub-boxes are returned when the budget runs out.
 
@@ -229,42 +229,46 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     cover = HybridCover(loop, lo, hi, theta, max_radius=default_max_radius(loop, lo, hi)
                         ) if hybrid else None
-    queue = deque([(lo, hi)])
+    queue = deque([(lo, hi, [None])])   # [None]: the split axis of a failed sibling
     done, min_angle, plain, fallback = 0, np.inf, [], [0, 0]   # fallback: tries, proofs
     while queue:
         if done >= max_boxes or time.process_time() - t0 > max_cpu:
             why = (f"budget of {max_boxes} boxes" if done >= max_boxes
                    else f"budget of {max_cpu:g} CPU s")
-            return _result(loop, theta, lo, hi, done, plain, cover, list(queue), min_angle,
-                           t0, f"{why} used up")
-        blo, bhi = queue.popleft()
-        done += 1
-        hyb = None if cover is None else (
-            lambda a, b=(blo, bhi): cover.prove(a, *b, t0 + max_cpu))  # noqa: B023
-        an, ok, fail = _try_box(taylor_bound(loop, blo, bhi) if second_order
-                                else box_bound(loop, blo, bhi), theta, hyb)
-        if not ok and second_order and (not an.bound.ok or (
-                fail.mean() < 0.5 and (fallback[1] > 0 or fallback[0] < FALLBACK_TRIES))):
-            an1, ok1, fail1 = _try_box(box_bound(loop, blo, bhi), theta)
-            fallback[0] += 1
-            if ok1:
-                an, ok, fail = an1, ok1, fail1
-                fallback[1] += 1
-        if ok and fail is None:   # proved by the hybrid proof (sets in Omega u D_R)
-            min_angle = min(min_angle, theta)
-            continue
-        if ok:   # the least proved angle, to 1e-6 rad (a lower bound: reported only)
-            min_angle = _least_angle(an, theta, min_angle)
-            plain.append((blo, bhi))
-            continue
-        k = _split_axis(an.bound, fail, blo, bhi, theta)
+            return _result(loop, theta, lo, hi, done, plain, cover,
+                           [b[:2] for b in queue], min_angle, t0, f"{why} used up")
+        blo, bhi, sib = queue.popleft()
+        k = sib[0] if infer else None
+        if k is None:
+            done += 1
+            hyb = None if cover is None else (
+                lambda a, b=(blo, bhi): cover.prove(a, *b, t0 + max_cpu))  # noqa: B023
+            an, ok, fail = _try_box(taylor_bound(loop, blo, bhi) if second_order
+                                    else box_bound(loop, blo, bhi), theta, hyb)
+            if not ok and second_order and (not an.bound.ok or (
+                    fail.mean() < 0.5 and (fallback[1] > 0 or fallback[0] < FALLBACK_TRIES))):
+                an1, ok1, fail1 = _try_box(box_bound(loop, blo, bhi), theta)
+                fallback[0] += 1
+                if ok1:
+                    an, ok, fail = an1, ok1, fail1
+                    fallback[1] += 1
+            if ok and fail is None:   # proved by the hybrid proof (sets in Omega u D_R)
+                min_angle = min(min_angle, theta)
+                continue
+            if ok:   # the least proved angle, to 1e-6 rad (a lower bound: reported only)
+                min_angle = _least_angle(an, theta, min_angle)
+                plain.append((blo, bhi))
+                continue
+            k = sib[0] = _split_axis(an.bound, fail, blo, bhi, theta)
         if k < 0:
-            return _result(loop, theta, lo, hi, done, plain, cover, [(blo, bhi), *queue],
-                           min_angle, t0, "a sub-box cannot be split further")
+            return _result(loop, theta, lo, hi, done, plain, cover,
+                           [(blo, bhi), *(b[:2] for b in queue)], min_angle, t0,
+                           "a sub-box cannot be split further")
         mid = 0.5 * (blo[k] + bhi[k])
         a_hi, b_lo = bhi.copy(), blo.copy()
         a_hi[k], b_lo[k] = mid, mid
-        queue.extend([(blo, a_hi), (b_lo, bhi)])
+        pair = [None]
+        queue.extend([(blo, a_hi, pair), (b_lo, bhi, pair)])
     return _result(loop, theta, lo, hi, done, plain, cover, [], min_angle, t0, "")
 
 
