@@ -110,30 +110,49 @@ def _reference_decoupled(lam, Phi, Psi, Z, w):
 
 
 @pytest.mark.parametrize("seed", range(6))
-def test_side_by_side_products_match_the_pairwise_sums(seed):
-    """``_decoupled`` with the products of one ``k`` side by side and the rounding radii in
-    closed form gives the pairwise values (to rounding) and never smaller radii."""
+def test_factored_products_match_the_pairwise_sums(seed):
+    """The second-order products through the rank-``N`` factors ``Phi_k = fl(WL Y_k)``
+    (:mod:`verification._box_second`) give the pairwise values (to rounding), and their
+    radii cover both the pairwise radii and the error against the products evaluated in
+    extended precision (the floating-point ``Phi_k`` and ``S_l`` taken as exact)."""
     import verification._box_taylor as bt
+    from verification._box_second import second_order
 
     rng = np.random.default_rng(seed)
-    n, K = 12, 3
+    n, N, K = 12, 4, 3
     lam = -10.0 ** rng.uniform(-1, 1, n) + 1j * rng.uniform(-30, 30, n)
-    lam[1] = lam[0] + 1e-6
-    c = lambda: rng.standard_normal((n, n)) + 1j * rng.standard_normal((n, n))  # noqa: E731
-    Phi = [c() for _ in range(K)]
-    Psi = {(1, l): 0.1 * c() for l in range(K)}
+    lam[1] = lam[0] + 1e-6                                  # a clustered pair
+    c = lambda *sh: rng.standard_normal(sh) + 1j * rng.standard_normal(sh)  # noqa: E731
+    WL = c(n, N)
+    Y = [c(N, n) * 10.0 ** rng.uniform(-2, 2) for _ in range(K)]
+    Phi = [WL @ y for y in Y]
+    Psi = {(1, l): 0.1 * c(n, n) for l in range(K)}
     w = 10.0 ** rng.uniform(-4, -2, K)
-    Z = 1e-9 * np.abs(c())
+    Z = 1e-9 * np.abs(c(n, n))
     psi, P2bar, C2, rnd, Dbar = _reference_decoupled(lam, Phi, Psi, Z, w)
-    got = bt._second_order(Phi, *bt._decoupling(lam, Phi, w)[::2], Psi, w)
-    assert np.allclose(got[0], psi, rtol=1e-12, atol=1e-15 * np.abs(psi).max())
-    for new, ref in ((got[1], P2bar), (got[2], C2), (got[4], Dbar)):
-        assert np.allclose(new, ref, rtol=1e-6, atol=1e-13 * ref.max())
     S, _, dec = bt._decoupling(lam, Phi, w)
-    Sbar = sum(wk * np.abs(x) for wk, x in zip(w, S, strict=True))
-    Odec = sum(wk * np.abs(np.where(dec, P, 0.0)) for wk, P in zip(w, Phi, strict=True))
-    eC2, e_rnd, eD = bt._second_rounding(Phi, Sbar, Odec, got[3], w)
-    # never below the pairwise radii (up to the rounding of the other evaluation order)
-    assert np.all(got[2] + eC2 >= C2 * (1 - 1e-14))
-    assert np.all(e_rnd >= rnd)
-    assert np.all(got[4] + eD >= Dbar * (1 - 1e-14))
+    assert not dec[0, 1]                                    # the pair stays coupled
+    got_psi, got_P2, got_C2, _, got_D, eC2, e_rnd, eD = second_order(WL, Y, Phi, S, dec,
+                                                                     Psi, w)
+    assert np.allclose(got_psi, psi, rtol=1e-12, atol=1e-14 * np.abs(psi).max())
+    for new, ref in ((got_P2, P2bar), (got_C2, C2), (got_D, Dbar)):
+        assert np.allclose(new, ref, rtol=1e-6, atol=1e-13 * ref.max())
+    assert np.all(e_rnd >= rnd * (1 - 1e-14))
+    # against extended precision: |exact| <= computed + radius, entrywise
+    L = np.clongdouble
+    Pe = [P.astype(L) for P in Phi]
+    Se = [x.astype(L) for x in S]
+    C2x, Dx, rx = (np.zeros((n, n), np.longdouble) for _ in range(3))
+    for k in range(K):
+        for l in range(K):
+            ww = w[k] * w[l]
+            comm = Pe[k] @ Se[l] - Se[l] @ Pe[k]
+            d = Se[k] @ np.where(dec, Pe[l], 0)
+            p2 = comm + d + Psi.get((k, l), np.zeros((n, n))).astype(L)
+            C2x += ww * np.abs(comm)
+            Dx += ww * np.abs(d)
+            rx[np.arange(n), np.arange(n)] += ww * np.abs(p2.diagonal() - got_psi[:, k, l])
+    assert np.all(C2x <= got_C2 + eC2)
+    assert np.all(Dx <= got_D + eD)
+    # the centre motion: sum_kl w_k w_l |psi_kl exact - computed| <= diag(rnd)
+    assert np.all(rx.diagonal() <= np.diag(e_rnd))

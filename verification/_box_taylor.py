@@ -41,15 +41,10 @@ Pairs of eigenvalues closer than ``4 sqrt(|E_ij| |E_ji|)`` are not decoupled
 values are taken as exact); the residual of ``Lambda S - S Lambda + off(E)`` is bounded
 and kept.  ``V`` is balanced by powers of two (exact) so that ``|W_i| ~ |V_i|``.
 
-All products carry rounding radii (:func:`verification._box_bound._mul`); those of the
-``K^2`` second-order products ``Phi_k S_l``, ``S_l Phi_k``, ``S_k off_dec(Phi_l)`` are
-summed in closed form, ``sum_kl w_k w_l gamma_n |Phi_k| |S_l| = gamma_n Ebar Sbar``
-(``Ebar = sum_k w_k |Phi_k|``, ``Sbar = sum_l w_l |S_l|``; exact by bilinearity, and the
-floating-point evaluation of these sums of non-negative products, ``n + K`` operations
-deep, is covered by the factor ``1 + 8 gamma_{n+K}``); so are the subtraction and
-addition errors of ``p2_kl = Phi_k S_l - S_l Phi_k + S_k off_dec(Phi_l) + Psi_kl``
-(``U`` times the moduli of the terms, bounded by ``Ebar Sbar``, ``Sbar Ebar``, ``Sbar
-Odec`` and ``Qbar``, with a factor 2 for the rounding of those bounds).  The third-
+All products carry rounding radii (:func:`verification._box_bound._mul`); the ``K^2``
+second-order products ``Phi_k S_l``, ``S_l Phi_k``, ``S_k off_dec(Phi_l)`` are evaluated
+through the rank-``N`` factors ``Phi_k = fl(WL Y1_k)`` and their rounding radii summed
+in closed form by :mod:`verification._box_second`.  The third-
 order terms are bounded by products of entrywise bounds and ``|(I+X)^-1| <= I + Xbar +
 x^2/(1-x) J`` (``x = ||Xbar||_inf < 1``).  The quadratic centre motion is handled exactly
 where it matters: :mod:`._robust_box` takes, per direction, the minimum of the quadratic
@@ -67,6 +62,7 @@ import scipy.linalg as sla
 
 from ._affine_loop import AffineLoop
 from ._box_bound import _U, BoxBound, _gam, _mul, centre_parts
+from ._box_second import second_order
 
 #: Pairs closer than this multiple of their coupling stay coupled (not decoupled by S).
 CLUSTER = 4.0
@@ -111,9 +107,10 @@ def _centre(loop: AffineLoop, Mc: np.ndarray, Fc: np.ndarray):
 
 
 def _model(loop: AffineLoop, cp: tuple, w: np.ndarray):
-    """``lam, V, Phi, ePhi, Psi, ePsi, Zbar``: the Taylor model of ``W A(q) V`` (item 1),
-    ``Zbar`` bounding ``D_0``, the rounding and the third-order remainder (before the
-    ``(I+E)^-1`` of ``W ~ V^-1``, which the caller applies)."""
+    """``lam, V, Wm, Phi, ePhi, Psi, ePsi, Zbar, WL, Y1``: the Taylor model of ``W A(q)
+    V`` (item 1), ``Zbar`` bounding ``D_0``, the rounding and the third-order remainder
+    (before the ``(I+E)^-1`` of ``W ~ V^-1``, which the caller applies), and the factors
+    of ``Phi_k = fl(WL Y1_k)`` (:mod:`verification._box_second`)."""
     Mc, Fc, eMc, eFc = cp
     Minv, lam, V, Wm = _centre(loop, Mc, Fc)
     n, N, K = V.shape[0], Mc.shape[0], len(loop.Mk)
@@ -159,7 +156,7 @@ def _model(loop: AffineLoop, cp: tuple, w: np.ndarray):
     if R3 is None:
         return None
     Zbar = Zbar + (np.abs(WL) + eWL) @ R3 * (1 + 4 * _gam(N))
-    return lam, V, Wm, list(Phi), list(ePhi), Psi, ePsi, Zbar
+    return lam, V, Wm, list(Phi), list(ePhi), Psi, ePsi, Zbar, WL, Y1
 
 
 def _remainder(Hc, Hd, Gsum, Ybar) -> np.ndarray | None:
@@ -200,7 +197,7 @@ def taylor_bound(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray) -> BoxBound:
     if got is None:
         return BoxBound(np.zeros(n), np.zeros((n, K)), w, np.full(n, np.inf),
                         np.full((n, n), np.inf), ok=False)
-    lam, V, Wm, Phi, ePhi, Psi, ePsi, Zt = got
+    lam, V, Wm, Phi, ePhi, Psi, ePsi, Zt, WL, Y1 = got
     Zt = Zt + sum(wk * e for wk, e in zip(w, ePhi, strict=True))
     Zt = Zt + sum(w[k] * w[l] * e for (k, l), e in ePsi.items())
     # B_0 = (I + E_w)^-1 W A V, E_w = W V - I
@@ -214,19 +211,19 @@ def taylor_bound(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray) -> BoxBound:
         return BoxBound(lam, np.zeros((n, K)), w, np.full(n, np.inf),
                         np.full((n, n), np.inf), ok=False)
     Z = (Zt + inv @ (Ebar @ Tb) * (1 + 4 * _gam(n))) * (1 + 4 * _gam(n))
-    return _decoupled(lam, Phi, Psi, Z, w)
+    return _decoupled(lam, Phi, Psi, Z, w, (WL, Y1))
 
 
-def _decoupled(lam, Phi, Psi, Z, w) -> BoxBound:
-    """``B = (I+S)^-1 B_0 (I+S)`` bounded (item 2 of the module docstring)."""
+def _decoupled(lam, Phi, Psi, Z, w, factors) -> BoxBound:
+    """``B = (I+S)^-1 B_0 (I+S)`` bounded (item 2 of the module docstring); ``factors``
+    ``(WL, Y)`` with ``Phi[k] = fl(WL @ Y[k])`` (:mod:`verification._box_second`)."""
     n, K = lam.size, len(Phi)
     S, res, dec = _decoupling(lam, Phi, w)
     Sbar = sum(wk * np.abs(s) for wk, s in zip(w, S, strict=True))
     Rbar = sum(wk * r for wk, r in zip(w, res, strict=True))
     Okeep = sum(wk * np.abs(np.where(dec, 0.0, P)) for wk, P in zip(w, Phi, strict=True))
     Odec = sum(wk * np.abs(np.where(dec, P, 0.0)) for wk, P in zip(w, Phi, strict=True))
-    psi, P2bar, C2, Qbar, Dbar = _second_order(Phi, S, dec, Psi, w)
-    eC2, rnd, eD = _second_rounding(Phi, Sbar, Odec, Qbar, w)
+    psi, P2bar, C2, Qbar, Dbar, eC2, rnd, eD = second_order(*factors, Phi, S, dec, Psi, w)
     C2, Dbar = C2 + eC2, Dbar + eD
     QZ = Qbar + Z
     CQZ = QZ @ Sbar + Sbar @ QZ
@@ -243,46 +240,6 @@ def _decoupled(lam, Phi, Psi, Z, w) -> BoxBound:
     np.fill_diagonal(off, 0.0)
     return BoxBound(lam=lam, phi=phi, w=w, zdiag=np.diag(rest).copy(), off=off, psi=psi,
                     coupling=_coupling(lam, Phi, w, dec))
-
-
-def _second_order(Phi, S, dec, Psi, w):
-    """``psi`` and the entrywise sums over ``k, l`` (weights ``w_k w_l``) of ``|p2_kl|``,
-    ``|[Phi_k, S_l]|``, ``|Psi_kl|`` and ``|S_k off_dec(Phi_l)|``, where ``p2_kl =
-    [Phi_k, S_l] + S_k off_dec(Phi_l) + Psi_kl``; the rounding radii (of the products and
-    of the sums) are added by the caller.  The products of one ``k`` are computed side
-    by side (one matrix product each)."""
-    n, K = Phi[0].shape[0], len(Phi)
-    Sh, Sv = np.concatenate(S, axis=1), np.concatenate(S, axis=0)
-    Pdec = np.concatenate([np.where(dec, P, 0.0) for P in Phi], axis=1)
-    psi = np.zeros((n, K, K), complex)
-    P2bar, C2, Qbar, Dbar = (np.zeros((n, n)) for _ in range(4))
-    zero = np.zeros((n, n), complex)
-    for k in range(K):
-        ww = w[k] * np.asarray(w, float)
-        a = (Phi[k] @ Sh).reshape(n, K, n).transpose(1, 0, 2)   # [l] = Phi_k S_l
-        b = (Sv @ Phi[k]).reshape(K, n, n)                        # [l] = S_l Phi_k
-        d = (S[k] @ Pdec).reshape(n, K, n).transpose(1, 0, 2)    # [l] = S_k Pdec_l
-        comm = a - b
-        C2 += np.tensordot(ww, np.abs(comm), axes=1)
-        Dbar += np.tensordot(ww, np.abs(d), axes=1)
-        p2 = comm + d
-        if any((k, l) in Psi for l in range(K)):
-            ps = np.stack([Psi.get((k, l), zero) for l in range(K)])
-            p2 += ps
-            Qbar += np.tensordot(ww, np.abs(ps), axes=1)
-        P2bar += np.tensordot(ww, np.abs(p2), axes=1)
-        psi[:, k, :] = np.diagonal(p2, axis1=1, axis2=2).T
-    return psi, P2bar, C2, Qbar, Dbar
-
-
-def _second_rounding(Phi, Sbar, Odec, Qbar, w):
-    """Rounding radii of the sums of :func:`_second_order`, in closed form (module
-    docstring): of ``C2`` (subtractions), of ``p2`` (products and sums) and of ``Dbar``."""
-    n, K = Sbar.shape[0], len(Phi)
-    Ebar_f = sum(wk * np.abs(P) for wk, P in zip(w, Phi, strict=True))
-    g = _gam(n) * (1 + 4 * _gam(n)) * (1 + 8 * _gam(n + K))
-    ES, SD = Ebar_f @ Sbar + Sbar @ Ebar_f, Sbar @ Odec
-    return 4 * _U * ES, g * (ES + SD) + 8 * _U * (2 * ES + 2 * SD + Qbar), g * SD
 
 
 def _third(Sbar, inv, Bs, Dbar, SC) -> np.ndarray:
