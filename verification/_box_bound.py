@@ -133,6 +133,25 @@ class BoxBound:
         out = np.minimum((dg * e).imag, 0.0) @ (self.w ** 2)
         return out - np.abs((up * e).imag + (lo * e).imag) @ ww
 
+    def quad_min_many(self, e: np.ndarray) -> np.ndarray:
+        """:meth:`quad_min` for each direction of the array ``e`` at once: ``(n, len(e))``
+        (the same floating-point operations per direction, but for the order of the sums
+        over ``k``)."""
+        if self.psi is None:
+            return np.zeros((self.lam.size, np.size(e)))
+        dg, up, lo, ww = self._quad_parts
+        e = np.asarray(e)
+        out = np.einsum("ikm,k->im", np.minimum((dg[:, :, None] * e).imag, 0.0),
+                        self.w ** 2)
+        return out - np.einsum("ipm,p->im", np.abs((up[:, :, None] * e).imag
+                                                   + (lo[:, :, None] * e).imag), ww)
+
+    @cached_property
+    def region_cache(self) -> dict:
+        """Per-``theta`` direction data of :func:`verification._robust_box._region_parts`
+        (filled there; the box is fixed)."""
+        return {}
+
     @cached_property
     def _quad_parts(self):
         """``psi_ikk``, ``psi_ikl`` and ``psi_ilk`` for ``k < l``, and ``w_k w_l`` (the

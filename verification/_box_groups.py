@@ -38,8 +38,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 #: Scalings tried for the groups.
 T_GROUPS = (0.3, 0.1, 0.03, 0.01, 1e-3, 1e-4, 1e-5, 1e-6)
@@ -55,6 +53,30 @@ class GroupIsolation:
     t: float
     rad: np.ndarray
     comp_ok: np.ndarray
+
+
+def components(adj: np.ndarray) -> tuple[int, np.ndarray]:
+    """``(count, labels)``: the connected components of the undirected graph with the
+    boolean adjacency ``adj`` (an edge if ``adj[i, j]`` or ``adj[j, i]``), numbered in
+    the order of their least vertex, as :func:`scipy.sparse.csgraph.connected_components`
+    numbers them (without building a sparse matrix: the graphs here are small and dense
+    arrays).  Every vertex takes the least label among itself and its neighbours, then
+    the label of its label (pointer jumping), until nothing changes: labels are always
+    vertices of the same component, and a fixed point is constant on each component,
+    hence its least vertex."""
+    n = adj.shape[0]
+    lab = np.arange(n)
+    if not adj.any():
+        return n, lab
+    adj = adj | adj.T
+    while True:
+        new = np.minimum(lab, np.where(adj, lab[None, :], n).min(axis=1))
+        new = new[new]
+        if np.array_equal(new, lab):
+            break
+        lab = new
+    _, labels = np.unique(lab, return_inverse=True)
+    return int(labels.max()) + 1, labels
 
 
 def group_isolations(O: np.ndarray, r: np.ndarray, d: np.ndarray, labels: np.ndarray
@@ -82,7 +104,7 @@ def group_isolations(O: np.ndarray, r: np.ndarray, d: np.ndarray, labels: np.nda
         if count == edges:                   # the same graph: the same partition
             continue
         edges = count
-        ng, g = connected_components(csr_matrix(close), directed=False)
+        ng, g = components(close)
         if prev is not None and np.array_equal(g, prev):
             continue
         prev = g

@@ -42,12 +42,10 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from ._affine_loop import AffineLoop
 from ._box_bound import BoxBound, box_bound
-from ._box_groups import group_isolations
+from ._box_groups import components, group_isolations
 from ._box_hybrid import HybridCover, default_max_radius, set_extent
 from ._box_taylor import taylor_bound
 
@@ -75,14 +73,34 @@ def _set_min(b: BoxBound, rho, ang) -> np.ndarray:
     return val - 1e-13 * scale
 
 
+def _region_parts(b: BoxBound, theta: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(base, s0)`` of :func:`_sets_in_region` for every set and direction (columns):
+    ``base = Im(lambda e) - sum_k w_k |Im(phi_k e)| + quad_min(e)`` and ``s0 = |lambda| +
+    |phi| w + quad_size``, so that ``_set_min(b, rho, ang) = base - rho - 1e-13 (s0 +
+    rho)`` up to the order of the floating-point operations (a few ``U`` times the
+    scale, inside the ``1e-13`` margin).  They do not depend on ``rho``: kept per box
+    and ``theta`` (speed only)."""
+    cache = b.region_cache
+    got = cache.get(theta)
+    if got is None:
+        angs = ([theta, np.pi - theta] if theta > np.pi / 2
+                else np.linspace(theta, np.pi - theta, _N_PHI))
+        e = np.exp(-1j * np.asarray(angs))
+        lin = np.einsum("ikm,k->im", np.abs((b.phi[:, :, None] * e).imag), b.w)
+        base = (b.lam[:, None] * e).imag - lin + b.quad_min_many(e)
+        s0 = np.abs(b.lam) + np.abs(b.phi) @ b.w + b.quad_size()
+        got = cache[theta] = (base, s0)
+    return got
+
+
 def _sets_in_region(b: BoxBound, rho, theta: float) -> np.ndarray:
-    """Whether each set lies in ``{|arg z| >= theta}`` (module docstring)."""
-    if theta > np.pi / 2:
-        return (_set_min(b, rho, theta) > 0) & (_set_min(b, rho, np.pi - theta) > 0)
-    ok = np.zeros(b.lam.size, bool)
-    for ang in np.linspace(theta, np.pi - theta, _N_PHI):
-        ok |= _set_min(b, rho, ang) > 0
-    return ok
+    """Whether each set lies in ``{|arg z| >= theta}`` (module docstring): in both
+    ``H_theta`` and ``H_{pi - theta}`` (``theta > pi/2``), else in one ``H_phi`` of
+    :data:`_N_PHI` directions (:func:`_set_min`, through :func:`_region_parts`)."""
+    base, s0 = _region_parts(b, theta)
+    rho = np.broadcast_to(np.asarray(rho, float), s0.shape)
+    val = base - rho[:, None] - 1e-13 * (s0 + rho)[:, None]
+    return np.all(val > 0, axis=1) if theta > np.pi / 2 else np.any(val > 0, axis=1)
 
 
 def _sets_in_disk(b: BoxBound, rho, radius: float) -> np.ndarray:
@@ -159,7 +177,7 @@ def analyse_box(bound: BoxBound, scaling: np.ndarray | None = None) -> BoxAnalys
     d = np.abs(bound.lam[:, None] - bound.lam[None, :]) - s[:, None] - s[None, :]
     touch = d <= r[:, None] + r[None, :]
     np.fill_diagonal(touch, False)
-    ncomp, labels = connected_components(csr_matrix(touch), directed=False)
+    ncomp, labels = components(touch)
     iso = np.full(n, np.inf)
     for t in _T_GRID:
         # disk i under D_i: radius t r_i; disk j: r_j - O_ji + O_ji / t
