@@ -23,6 +23,7 @@ derivatives ``M_k``, ``F_k`` (the model is affine, :mod:`fsf_opt.model.uncertain
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -56,6 +57,18 @@ class AffineLoop:
             if Fk is not None:
                 F += dk * Fk
         return M, F
+
+    @cached_property
+    def sparse(self) -> dict:
+        """``{"A_fix": (S, |S|), k: (S, |S|)}``: CSR copies of ``A_fix`` and of the ``F_k``
+        and of their moduli (the kinematic rows and most derivatives are very sparse;
+        the box bounds multiply by them on every sub-box: speed only)."""
+        from scipy.sparse import csr_matrix
+
+        pair = lambda a: (csr_matrix(a), csr_matrix(np.abs(a)))  # noqa: E731
+        out = {"A_fix": pair(self.A_fix)}
+        out.update({k: pair(F) for k, F in enumerate(self.Fk) if F is not None})
+        return out
 
     def matrix(self, q: np.ndarray) -> np.ndarray:
         """``A(q)``."""

@@ -50,15 +50,33 @@ def _gam(k: int) -> float:
 def _mul(a: np.ndarray, ea: np.ndarray | float, b: np.ndarray, eb: np.ndarray | float
          ) -> tuple[np.ndarray, np.ndarray]:
     """``(fl(a b), radius)``: ``|a_true b_true - fl(a b)| <= radius`` when
-    ``|a_true - a| <= ea`` and ``|b_true - b| <= eb`` (midpoint-radius product)."""
+    ``|a_true - a| <= ea`` and ``|b_true - b| <= eb`` (midpoint-radius product:
+    ``gamma |a||b| + ea (|b| + eb) + |a| eb``; with one radius zero its two terms are one
+    product, ``|a| (gamma |b| + eb)`` or ``(gamma |a| + ea) |b|``, equal in exact
+    arithmetic; the rounding of evaluating the non-negative radius, at most ``gamma``
+    relative, is inside the factor ``1 + 4 gamma``)."""
     c = a @ b
     aa, ab = np.abs(a), np.abs(b)
-    r = _gam(a.shape[1]) * (aa @ ab)
-    if np.any(ea):
-        r = r + (ea @ (ab + eb) if np.ndim(ea) else ea * (np.sum(ab + eb, axis=0)))
-    if np.any(eb):
-        r = r + (aa @ eb if np.ndim(eb) else eb * np.sum(aa, axis=1, keepdims=True))
-    return c, r * (1 + 4 * _gam(a.shape[1]))
+    g = _gam(a.shape[1])
+    if np.ndim(ea) and np.ndim(eb) == 0 and not np.any(eb):
+        r = (g * aa + ea) @ ab                      # gamma |a||b| + ea |b|
+    elif np.ndim(eb) and np.ndim(ea) == 0 and not np.any(ea):
+        r = aa @ (g * ab + eb)                      # gamma |a||b| + |a| eb
+    else:
+        r = g * (aa @ ab)
+        if np.any(ea):
+            r = r + (ea @ (ab + eb) if np.ndim(ea) else ea * (np.sum(ab + eb, axis=0)))
+        if np.any(eb):
+            r = r + (aa @ eb if np.ndim(eb) else eb * np.sum(aa, axis=1, keepdims=True))
+    return c, r * (1 + 4 * g)
+
+
+def sparse_mul(S, aS, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_mul` for an exact sparse left factor ``S`` (``aS = |S|``, both CSR):
+    ``(fl(S b), gamma_m |S||b| (1 + 4 gamma_m))``, ``m`` the inner dimension (an upper
+    bound of the length of every sparse inner product)."""
+    g = _gam(S.shape[1])
+    return np.asarray(S @ b), np.asarray(aS @ np.abs(b)) * (g * (1 + 4 * g))
 
 
 def centre_parts(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray):

@@ -61,7 +61,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from ._affine_loop import AffineLoop
-from ._box_bound import _U, BoxBound, _gam, _mul, centre_parts
+from ._box_bound import _U, BoxBound, _gam, _mul, centre_parts, sparse_mul
 from ._box_second import second_order
 
 #: Pairs closer than this multiple of their coupling stay coupled (not decoupled by S).
@@ -120,7 +120,7 @@ def _model(loop: AffineLoop, cp: tuple, w: np.ndarray):
     X, eX = _mul(Minv, 0.0, Fc, eFc)
     XV, eXV = _mul(X, eX, V, 0.0)
     WL, eWL = _mul(Wm[:, loop.rows], 0.0, loop.L, 0.0)
-    WfV, eWfV = _mul(*_mul(Wm, 0.0, loop.A_fix, 0.0), V, 0.0)
+    WfV, eWfV = _mul(Wm, 0.0, *sparse_mul(*loop.sparse["A_fix"], V))   # W (A_fix V)
     T1, eT1 = _mul(WL, eWL, XV, eXV)
     D0 = WfV + T1 - np.diag(lam)
     Zbar = np.abs(D0) + eWfV + eT1 + 2 * _U * (np.abs(WfV) + np.abs(T1))
@@ -129,7 +129,7 @@ def _model(loop: AffineLoop, cp: tuple, w: np.ndarray):
     for k in range(K):
         y, ey = np.zeros((N, n), complex), np.zeros((N, n))
         if loop.Fk[k] is not None:
-            G, eG = _mul(Minv, 0.0, *_mul(loop.Fk[k], 0.0, V, 0.0))
+            G, eG = _mul(Minv, 0.0, *sparse_mul(*loop.sparse[k], V))
             y, ey = y + G, ey + eG
             Gsum += w[k] * (np.abs(G) + eG)
         h = eh = None
