@@ -32,7 +32,11 @@ loop ``|arg lambda| >= pi/2 + asin zeta``.  A box that fails is split in half al
 the parameter with the largest share in the radii of the failing disks and in the motion
 of their centres towards the boundary (:func:`_split_axis`; a uniform damping ratio
 couples no modes, so it is split last), within a budget of boxes and CPU seconds; the
-share of the box volume proved so far is reported when the budget runs out.
+share of the box volume proved so far is reported when the budget runs out.  Boxes
+whose neighbour of the same size failed (the sibling, or the first analysed child of
+the parent's sibling when the parent was itself split unanalysed) are split without
+analysis along that neighbour's axis (:func:`prove_box`): only sub-boxes that pass
+are ever counted as proved, so this saves work, never proves anything.
 """
 
 from __future__ import annotations
@@ -242,12 +246,21 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
 
     ``hybrid``: a sub-box that fails may still be proved by :mod:`verification.
     _box_hybrid` (its sets in ``Omega`` or in a disk about 0, plus a frequency-domain
-    segment proof); the result then counts those sub-boxes and segment cells."""
+    segment proof); the result then counts those sub-boxes and segment cells.
+
+    ``infer`` (default): a sub-box is split unanalysed, along the neighbour's axis, when
+    its sibling failed (siblings are queued together; they failed together in 185 of 186
+    pairs of the ABE realistic ideal loop, 350 of 396 realised), or when its parent was
+    split so and the first analysed child of the parent's sibling failed.  A wrong guess
+    costs one analysis more (the two halves of a box that would have passed); the
+    proof is unchanged: every counted sub-box passed its own analysis."""
     t0 = time.process_time()
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     cover = HybridCover(loop, lo, hi, theta, max_radius=default_max_radius(loop, lo, hi)
                         ) if hybrid else None
-    queue = deque([(lo, hi, [None])])   # [None]: the split axis of a failed sibling
+    # (box, pair, parent's pair, parent inferred); a pair (two siblings) holds the split
+    # axis of a failed sibling and that of the first failed child of either sibling
+    queue = deque([(lo, hi, [None, None], [None, None], False)])
     done, min_angle, plain, fallback = 0, np.inf, [], [0, 0]   # fallback: tries, proofs
     while queue:
         if done >= max_boxes or time.process_time() - t0 > max_cpu:
@@ -255,8 +268,8 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
                    else f"budget of {max_cpu:g} CPU s")
             return _result(loop, theta, lo, hi, done, plain, cover,
                            [b[:2] for b in queue], min_angle, t0, f"{why} used up")
-        blo, bhi, sib = queue.popleft()
-        k = sib[0] if infer else None
+        blo, bhi, sib, up, guessed = queue.popleft()
+        k = None if not infer else sib[0] if sib[0] is not None or not guessed else up[1]
         if k is None:
             done += 1
             hyb = None if cover is None else (
@@ -278,6 +291,10 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
                 plain.append((blo, bhi))
                 continue
             k = sib[0] = _split_axis(an.bound, fail, blo, bhi, theta)
+            up[1] = k if up[1] is None else up[1]
+            guessed_here = False
+        else:
+            guessed_here = True
         if k < 0:
             return _result(loop, theta, lo, hi, done, plain, cover,
                            [(blo, bhi), *(b[:2] for b in queue)], min_angle, t0,
@@ -285,8 +302,9 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
         mid = 0.5 * (blo[k] + bhi[k])
         a_hi, b_lo = bhi.copy(), blo.copy()
         a_hi[k], b_lo[k] = mid, mid
-        pair = [None]
-        queue.extend([(blo, a_hi, pair), (b_lo, bhi, pair)])
+        pair = [None, None]
+        queue.extend([(blo, a_hi, pair, sib, guessed_here),
+                      (b_lo, bhi, pair, sib, guessed_here)])
     return _result(loop, theta, lo, hi, done, plain, cover, [], min_angle, t0, "")
 
 
