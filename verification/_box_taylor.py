@@ -255,7 +255,7 @@ def _third(Sbar, inv, Bs, Dbar, SC) -> np.ndarray:
     a = Sbar @ t
     Y = Dbar + SC
     SY = Sbar @ Y
-    b = SY + Sbar @ (Sbar @ t)
+    b = SY + Sbar @ a                       # Sbar (Sbar t): the same product
     S2Y = Sbar @ SY
     c = SY + S2Y + Sbar @ (Sbar @ (Sbar @ (inv @ Y)))
     return np.minimum(np.minimum(a, b), c)

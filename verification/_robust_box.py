@@ -29,14 +29,12 @@ sum_k w_k |Im(phi_ik e^{-i phi})| - rho``.
 Regions: ideal loop ``|arg lambda| > g pi/2`` (Matignon); a damping floor ``zeta`` of
 the physical poles ``s = lambda^n`` is ``|arg lambda| >= (pi/2 + asin zeta)/n``; realised
 loop ``|arg lambda| >= pi/2 + asin zeta``.  A box that fails is split in half along
-the parameter with the largest share in the radii of the failing disks and in the motion
-of their centres towards the boundary (:func:`_split_axis`; a uniform damping ratio
-couples no modes, so it is split last), within a budget of boxes and CPU seconds; the
-share of the box volume proved so far is reported when the budget runs out.  Boxes
-whose neighbour of the same size failed (the sibling, or the first analysed child of
-the parent's sibling when the parent was itself split unanalysed) are split without
-analysis along that neighbour's axis (:func:`prove_box`): only sub-boxes that pass
-are ever counted as proved, so this saves work, never proves anything.
+the parameter with the largest share in the radii and the second-order centre motion
+of the failing disks (:func:`_split_axis`; their first-order motion is followed exactly,
+so it only breaks ties), within a budget of boxes and CPU seconds; the
+share of the box volume proved so far is reported when the budget runs out.  A box
+whose neighbour of the same size failed is split unanalysed (:func:`prove_box`): this
+saves work and proves nothing (only boxes that pass their own analysis count).
 """
 
 from __future__ import annotations
@@ -249,11 +247,11 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
     segment proof); the result then counts those sub-boxes and segment cells.
 
     ``infer`` (default): a sub-box is split unanalysed, along the neighbour's axis, when
-    its sibling failed (siblings are queued together; they failed together in 185 of 186
-    pairs of the ABE realistic ideal loop, 350 of 396 realised), or when its parent was
-    split so and the first analysed child of the parent's sibling failed.  A wrong guess
-    costs one analysis more (the two halves of a box that would have passed); the
-    proof is unchanged: every counted sub-box passed its own analysis."""
+    its sibling failed (siblings are queued together and mostly fail together), or when
+    its parent was split so and the first analysed child of the parent's sibling failed
+    (ABE realistic: 529 -> 361 sub-boxes analysed on the ideal loop, 273 -> 166 on the
+    realised loop).  A wrong guess costs one analysis more (the halves of a box that
+    would have passed); every counted sub-box passed its own analysis."""
     t0 = time.process_time()
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     cover = HybridCover(loop, lo, hi, theta, max_radius=default_max_radius(loop, lo, hi)
@@ -396,9 +394,15 @@ def _try_box(bound: BoxBound, theta: float, hybrid=None
 
 def _split_axis(b: BoxBound, fail: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                 theta: float = np.pi / 2) -> int:
-    """The parameter with the largest share in what the failing disks lose: their radii
-    (:attr:`BoxBound.coupling`, when known) and the first-order motion of their centres
-    towards the boundary ``|arg| = theta``; else the largest first-order motion."""
+    """The parameter with the largest share in what splitting can win back for the
+    failing disks: their radii (:attr:`BoxBound.coupling`, when known) and their
+    second-order centre motion (``sum_l |psi_ikl| w_k w_l``); the first-order motion of
+    the centres towards the boundary ``|arg| = theta`` only breaks ties (weight 1e-3):
+    the sets follow it exactly (a zonotope), so on the worse half of a split box its
+    centre has moved as far as the whole box's set reached, and splitting along it
+    gains nothing (ABE realistic: 781 -> 361 sub-boxes analysed on the ideal loop, 1289
+    -> 166 on the realised loop).  Without the coupling, the largest first-order motion.
+    Any choice is sound; this one is about speed."""
     width = hi - lo
     if not np.any(width > 1e-12 * np.maximum(1.0, np.abs(hi))):
         return -1
@@ -406,7 +410,9 @@ def _split_axis(b: BoxBound, fail: np.ndarray, lo: np.ndarray, hi: np.ndarray,
         score = width / np.maximum(np.abs(hi), 1e-300)
     elif b.coupling is not None and np.isfinite(b.coupling).all():
         toward = np.abs((b.phi[fail] * np.exp(-1j * theta)).imag) * b.w
-        score = np.sum(b.coupling[fail] + toward, axis=0)
+        quad = (0.0 if b.psi is None or not np.isfinite(b.psi).all() else
+                np.einsum("ikl,k,l->ik", np.abs(b.psi[fail]), b.w, b.w))
+        score = np.sum(b.coupling[fail] + quad + 1e-3 * toward, axis=0)
     else:
         score = np.sum(np.abs(b.phi[fail]), axis=0) * b.w
         score = score + 1e-3 * width / np.maximum(np.abs(hi), 1e-300) * score.max(initial=0)
