@@ -110,7 +110,7 @@ def test_split_axis_prefers_the_coupling_parameter(abe):
 @pytest.mark.slow
 def test_abe_realistic_ideal_loop_proved_over_the_whole_box(tmp_path):
     """The NLP design's ideal loop, the whole box (damping range included), the floor of
-    the problem file: proved (about 50 CPU s; 8784 sub-boxes were not enough before)."""
+    the problem file: proved (about 8 CPU s; 8784 sub-boxes were not enough before)."""
     from fsf_opt.commands.cli import main
     from fsf_opt.realised.variants import design_realisation
     from verification._robust_box import prove_box, required_angle

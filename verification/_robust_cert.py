@@ -153,7 +153,7 @@ def robust_certificate(problem: Problem, design: Design, unc: Uncertainty, loop:
     """Verdicts over the box ``unc`` for every requested loop, and on the truth model.
 
     ``max_cpu`` CPU seconds per loop bound the work; ``max_boxes`` (analysed sub-boxes per
-    loop) is only a backstop (the ABE realistic realised loop analyses 1,935).
+    loop) is only a backstop (the ABE realistic loops analyse 361 and 166).
 
     Returns ``{"box": ..., "loops": {name: verdict dict}, "montecarlo": ...}``; names are
     ``ideal``, ``realised``, ``truth ideal``, ``truth realised``.
