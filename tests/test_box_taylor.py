@@ -85,7 +85,7 @@ def test_monte_carlo_same_on_every_scheduler(setup):
 
 def _reference_decoupled(lam, Phi, Psi, Z, w):
     """The second-order sums pair by pair, every product with its own rounding radius
-    (the definition the side-by-side products of ``_second_order`` must bound)."""
+    (the definition the factored products of ``_box_second.second_order`` must bound)."""
     from verification._box_bound import _U, _mul
     from verification._box_taylor import _decoupling
 
