@@ -29,10 +29,12 @@ sum_k w_k |Im(phi_ik e^{-i phi})| - rho``.
 Regions: ideal loop ``|arg lambda| > g pi/2`` (Matignon); a damping floor ``zeta`` of
 the physical poles ``s = lambda^n`` is ``|arg lambda| >= (pi/2 + asin zeta)/n``; realised
 loop ``|arg lambda| >= pi/2 + asin zeta``.  A box that fails is split in half along
-the parameter with the largest share in the radii of the failing disks and in the motion
-of their centres towards the boundary (:func:`_split_axis`; a uniform damping ratio
-couples no modes, so it is split last), within a budget of boxes and CPU seconds; the
-share of the box volume proved so far is reported when the budget runs out.
+the parameter with the largest share in the radii and the second-order centre motion
+of the failing disks (:func:`_split_axis`; their first-order motion is followed exactly,
+so it only breaks ties), within a budget of boxes and CPU seconds; the
+share of the box volume proved so far is reported when the budget runs out.  A box
+whose neighbour of the same size failed is split unanalysed (:func:`prove_box`): this
+saves work and proves nothing (only boxes that pass their own analysis count).
 """
 
 from __future__ import annotations
@@ -42,12 +44,10 @@ from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.sparse import csr_matrix
-from scipy.sparse.csgraph import connected_components
 
 from ._affine_loop import AffineLoop
 from ._box_bound import BoxBound, box_bound
-from ._box_groups import group_isolations
+from ._box_groups import components, group_isolations
 from ._box_hybrid import HybridCover, default_max_radius, set_extent
 from ._box_taylor import taylor_bound
 
@@ -75,14 +75,34 @@ def _set_min(b: BoxBound, rho, ang) -> np.ndarray:
     return val - 1e-13 * scale
 
 
+def _region_parts(b: BoxBound, theta: float) -> tuple[np.ndarray, np.ndarray]:
+    """``(base, s0)`` of :func:`_sets_in_region` for every set and direction (columns):
+    ``base = Im(lambda e) - sum_k w_k |Im(phi_k e)| + quad_min(e)`` and ``s0 = |lambda| +
+    |phi| w + quad_size``, so that ``_set_min(b, rho, ang) = base - rho - 1e-13 (s0 +
+    rho)`` up to the order of the floating-point operations (a few ``U`` times the
+    scale, inside the ``1e-13`` margin).  They do not depend on ``rho``: kept per box
+    and ``theta`` (speed only)."""
+    cache = b.region_cache
+    got = cache.get(theta)
+    if got is None:
+        angs = ([theta, np.pi - theta] if theta > np.pi / 2
+                else np.linspace(theta, np.pi - theta, _N_PHI))
+        e = np.exp(-1j * np.asarray(angs))
+        lin = np.einsum("ikm,k->im", np.abs((b.phi[:, :, None] * e).imag), b.w)
+        base = (b.lam[:, None] * e).imag - lin + b.quad_min_many(e)
+        s0 = np.abs(b.lam) + np.abs(b.phi) @ b.w + b.quad_size()
+        got = cache[theta] = (base, s0)
+    return got
+
+
 def _sets_in_region(b: BoxBound, rho, theta: float) -> np.ndarray:
-    """Whether each set lies in ``{|arg z| >= theta}`` (module docstring)."""
-    if theta > np.pi / 2:
-        return (_set_min(b, rho, theta) > 0) & (_set_min(b, rho, np.pi - theta) > 0)
-    ok = np.zeros(b.lam.size, bool)
-    for ang in np.linspace(theta, np.pi - theta, _N_PHI):
-        ok |= _set_min(b, rho, ang) > 0
-    return ok
+    """Whether each set lies in ``{|arg z| >= theta}`` (module docstring): in both
+    ``H_theta`` and ``H_{pi - theta}`` (``theta > pi/2``), else in one ``H_phi`` of
+    :data:`_N_PHI` directions (:func:`_set_min`, through :func:`_region_parts`)."""
+    base, s0 = _region_parts(b, theta)
+    rho = np.broadcast_to(np.asarray(rho, float), s0.shape)
+    val = base - rho[:, None] - 1e-13 * (s0 + rho)[:, None]
+    return np.all(val > 0, axis=1) if theta > np.pi / 2 else np.any(val > 0, axis=1)
 
 
 def _sets_in_disk(b: BoxBound, rho, radius: float) -> np.ndarray:
@@ -159,7 +179,7 @@ def analyse_box(bound: BoxBound, scaling: np.ndarray | None = None) -> BoxAnalys
     d = np.abs(bound.lam[:, None] - bound.lam[None, :]) - s[:, None] - s[None, :]
     touch = d <= r[:, None] + r[None, :]
     np.fill_diagonal(touch, False)
-    ncomp, labels = connected_components(csr_matrix(touch), directed=False)
+    ncomp, labels = components(touch)
     iso = np.full(n, np.inf)
     for t in _T_GRID:
         # disk i under D_i: radius t r_i; disk j: r_j - O_ji + O_ji / t
@@ -210,7 +230,7 @@ class BoxResult:
 
 def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
               max_boxes: int = 400, max_cpu: float = 60.0, second_order: bool = True,
-              hybrid: bool = False) -> BoxResult:
+              hybrid: bool = False, infer: bool = True) -> BoxResult:
     """Prove ``|arg lambda(A(q))| >= theta`` for every ``q`` in ``[lo, hi]`` by branch and
     bound (module docstring); unproved sub-boxes are returned when the budget runs out.
 
@@ -224,47 +244,65 @@ def prove_box(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, theta: float, *,
 
     ``hybrid``: a sub-box that fails may still be proved by :mod:`verification.
     _box_hybrid` (its sets in ``Omega`` or in a disk about 0, plus a frequency-domain
-    segment proof); the result then counts those sub-boxes and segment cells."""
+    segment proof); the result then counts those sub-boxes and segment cells.
+
+    ``infer`` (default): a sub-box is split unanalysed, along the neighbour's axis, when
+    its sibling failed (siblings are queued together and mostly fail together), or when
+    its parent was split so and the first analysed child of the parent's sibling failed
+    (ABE realistic: 529 -> 361 sub-boxes analysed on the ideal loop, 273 -> 166 on the
+    realised loop).  A wrong guess costs one analysis more (the halves of a box that
+    would have passed); every counted sub-box passed its own analysis."""
     t0 = time.process_time()
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     cover = HybridCover(loop, lo, hi, theta, max_radius=default_max_radius(loop, lo, hi)
                         ) if hybrid else None
-    queue = deque([(lo, hi)])
+    # (box, pair, parent's pair, parent inferred); a pair (two siblings) holds the split
+    # axis of a failed sibling and that of the first failed child of either sibling
+    queue = deque([(lo, hi, [None, None], [None, None], False)])
     done, min_angle, plain, fallback = 0, np.inf, [], [0, 0]   # fallback: tries, proofs
     while queue:
         if done >= max_boxes or time.process_time() - t0 > max_cpu:
             why = (f"budget of {max_boxes} boxes" if done >= max_boxes
                    else f"budget of {max_cpu:g} CPU s")
-            return _result(loop, theta, lo, hi, done, plain, cover, list(queue), min_angle,
-                           t0, f"{why} used up")
-        blo, bhi = queue.popleft()
-        done += 1
-        hyb = None if cover is None else (
-            lambda a, b=(blo, bhi): cover.prove(a, *b, t0 + max_cpu))  # noqa: B023
-        an, ok, fail = _try_box(taylor_bound(loop, blo, bhi) if second_order
-                                else box_bound(loop, blo, bhi), theta, hyb)
-        if not ok and second_order and (not an.bound.ok or (
-                fail.mean() < 0.5 and (fallback[1] > 0 or fallback[0] < FALLBACK_TRIES))):
-            an1, ok1, fail1 = _try_box(box_bound(loop, blo, bhi), theta)
-            fallback[0] += 1
-            if ok1:
-                an, ok, fail = an1, ok1, fail1
-                fallback[1] += 1
-        if ok and fail is None:   # proved by the hybrid proof (sets in Omega u D_R)
-            min_angle = min(min_angle, theta)
-            continue
-        if ok:   # the least proved angle, to 1e-6 rad (a lower bound: reported only)
-            min_angle = _least_angle(an, theta, min_angle)
-            plain.append((blo, bhi))
-            continue
-        k = _split_axis(an.bound, fail, blo, bhi, theta)
+            return _result(loop, theta, lo, hi, done, plain, cover,
+                           [b[:2] for b in queue], min_angle, t0, f"{why} used up")
+        blo, bhi, sib, up, guessed = queue.popleft()
+        k = None if not infer else sib[0] if sib[0] is not None or not guessed else up[1]
+        if k is None:
+            done += 1
+            hyb = None if cover is None else (
+                lambda a, b=(blo, bhi): cover.prove(a, *b, t0 + max_cpu))  # noqa: B023
+            an, ok, fail = _try_box(taylor_bound(loop, blo, bhi) if second_order
+                                    else box_bound(loop, blo, bhi), theta, hyb)
+            if not ok and second_order and (not an.bound.ok or (
+                    fail.mean() < 0.5 and (fallback[1] > 0 or fallback[0] < FALLBACK_TRIES))):
+                an1, ok1, fail1 = _try_box(box_bound(loop, blo, bhi), theta)
+                fallback[0] += 1
+                if ok1:
+                    an, ok, fail = an1, ok1, fail1
+                    fallback[1] += 1
+            if ok and fail is None:   # proved by the hybrid proof (sets in Omega u D_R)
+                min_angle = min(min_angle, theta)
+                continue
+            if ok:   # the least proved angle, to 1e-6 rad (a lower bound: reported only)
+                min_angle = _least_angle(an, theta, min_angle)
+                plain.append((blo, bhi))
+                continue
+            k = sib[0] = _split_axis(an.bound, fail, blo, bhi, theta)
+            up[1] = k if up[1] is None else up[1]
+            guessed_here = False
+        else:
+            guessed_here = True
         if k < 0:
-            return _result(loop, theta, lo, hi, done, plain, cover, [(blo, bhi), *queue],
-                           min_angle, t0, "a sub-box cannot be split further")
+            return _result(loop, theta, lo, hi, done, plain, cover,
+                           [(blo, bhi), *(b[:2] for b in queue)], min_angle, t0,
+                           "a sub-box cannot be split further")
         mid = 0.5 * (blo[k] + bhi[k])
         a_hi, b_lo = bhi.copy(), blo.copy()
         a_hi[k], b_lo[k] = mid, mid
-        queue.extend([(blo, a_hi), (b_lo, bhi)])
+        pair = [None, None]
+        queue.extend([(blo, a_hi, pair, sib, guessed_here),
+                      (b_lo, bhi, pair, sib, guessed_here)])
     return _result(loop, theta, lo, hi, done, plain, cover, [], min_angle, t0, "")
 
 
@@ -356,9 +394,15 @@ def _try_box(bound: BoxBound, theta: float, hybrid=None
 
 def _split_axis(b: BoxBound, fail: np.ndarray, lo: np.ndarray, hi: np.ndarray,
                 theta: float = np.pi / 2) -> int:
-    """The parameter with the largest share in what the failing disks lose: their radii
-    (:attr:`BoxBound.coupling`, when known) and the first-order motion of their centres
-    towards the boundary ``|arg| = theta``; else the largest first-order motion."""
+    """The parameter with the largest share in what splitting can win back for the
+    failing disks: their radii (:attr:`BoxBound.coupling`, when known) and their
+    second-order centre motion (``sum_l |psi_ikl| w_k w_l``); the first-order motion of
+    the centres towards the boundary ``|arg| = theta`` only breaks ties (weight 1e-3):
+    the sets follow it exactly (a zonotope), so on the worse half of a split box its
+    centre has moved as far as the whole box's set reached, and splitting along it
+    gains nothing (ABE realistic: 781 -> 361 sub-boxes analysed on the ideal loop, 1289
+    -> 166 on the realised loop).  Without the coupling, the largest first-order motion.
+    Any choice is sound; this one is about speed."""
     width = hi - lo
     if not np.any(width > 1e-12 * np.maximum(1.0, np.abs(hi))):
         return -1
@@ -366,7 +410,9 @@ def _split_axis(b: BoxBound, fail: np.ndarray, lo: np.ndarray, hi: np.ndarray,
         score = width / np.maximum(np.abs(hi), 1e-300)
     elif b.coupling is not None and np.isfinite(b.coupling).all():
         toward = np.abs((b.phi[fail] * np.exp(-1j * theta)).imag) * b.w
-        score = np.sum(b.coupling[fail] + toward, axis=0)
+        quad = (0.0 if b.psi is None or not np.isfinite(b.psi).all() else
+                np.einsum("ikl,k,l->ik", np.abs(b.psi[fail]), b.w, b.w))
+        score = np.sum(b.coupling[fail] + quad + 1e-3 * toward, axis=0)
     else:
         score = np.sum(np.abs(b.phi[fail]), axis=0) * b.w
         score = score + 1e-3 * width / np.maximum(np.abs(hi), 1e-300) * score.max(initial=0)
