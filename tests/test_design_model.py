@@ -69,6 +69,22 @@ def test_design_on_model_is_reported_on_full_model(beam):
     assert dm["ratio"] != pytest.approx(full["ratio"], rel=1e-6)   # the gap is real
 
 
+def test_model_only_values_are_labelled(beam):
+    """What was evaluated on the design model only (the NLP's integer-channel variant)
+    says so once the design is reported on the full model."""
+    from fsf_opt.optimise.methods import _on_full_model
+    from fsf_opt.thesis.baseline import transform_baseline
+
+    p = replace(beam, design_modes=10)
+    model = design_model(p)
+    design = transform_baseline(model).design
+    design = design.with_(objective=objective(model, design),
+                          info=dict(design.info, integer_only={"J": 1.0, "ratio": 1.0}))
+    out = _on_full_model(p, model, design)
+    assert out.info["integer_only"]["on"] == "design model"
+    assert out.objective["J"] == pytest.approx(objective(beam, design)["J"], rel=1e-12)
+
+
 def test_lqr_method_designs_on_the_full_model(beam):
     design = make_design(replace(beam, design_modes=10), "lqr")
     assert "design_model" not in design.info

@@ -97,7 +97,8 @@ def _note(design) -> str:
     info = design.info
     if design.method == "nlp" and isinstance(info.get("integer_only"), dict):
         r = info["integer_only"].get("ratio")
-        return f"integer channels only: ratio {r:.6g}" if isinstance(r, float) else ""
+        on = f" (on the {info['integer_only']['on']})" if info["integer_only"].get("on") else ""
+        return f"integer channels only: ratio {r:.6g}{on}" if isinstance(r, float) else ""
     if "retained_modes" in info:
         return f"retains {info['retained_modes']} modes"
     return ""

@@ -125,7 +125,8 @@ def run_design(args: argparse.Namespace) -> int:
               f"{v['method']}{below})")
     io = design.info.get("integer_only")
     if isinstance(io, dict) and io.get("feasible") and obj:  # orders 0, 1 on the same sensors
-        print(f"  integer channels only (orders 0, 1): J = {io['J']:.6g}, "
+        on = f" on the {io['on']}" if io.get("on") else ""
+        print(f"  integer channels only (orders 0, 1){on}: J = {io['J']:.6g}, "
               f"J/J_lqr = {io['ratio']:.6g}")
     if realisations["dependent"] or problem.rolloff is not None or any(
             getattr(args, name, None) is not None for name in ("band", "sections", "rolloff")):

@@ -97,6 +97,8 @@ def _on_full_model(full: Problem, model: Problem, design: Design) -> Design:
         "ratio_gap": gap,
         "note": "designed on the lowest modes (sensor coordinates); J, J_lqr and the "
                 "certificates are the full model's"})
+    if isinstance(info.get("integer_only"), dict):  # its J was evaluated on the model
+        info["integer_only"] = dict(info["integer_only"], on="design model")
     return design.with_(objective=obj, info=info)
 
 
