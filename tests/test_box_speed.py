@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
-from test_robust_freq import _crossing_cases, _least_damping, _random_loop
+from test_robust_freq import _crossing_cases, _random_loop, crossing_box
 
 from verification import _robust_box as rb
 from verification._box_bound import _mul, sparse_mul
@@ -63,13 +63,8 @@ def test_inferred_splits_never_prove_a_crossing_box(case):
     """Boxes reaching just beyond a floor crossing: a proof (with or without the
     inferred splits) only if every sampled point meets the floor; the inferred splits
     never prove what the plain branch and bound refutes."""
-    loop, d, ts, cross = _crossing_cases()[case]
-    t_far = ts[cross[0]] * 1.002
-    ends = np.sort(np.stack([np.zeros(2), t_far * d]), axis=0)
-    lo, hi = ends[0] - 1e-9, ends[1] + 1e-9
-    grid = [np.array([a, b]) for a in np.linspace(lo[0], hi[0], 15)
-            for b in np.linspace(lo[1], hi[1], 15)]
-    worst = min(_least_damping(loop, q) for q in grid + [t_far * d])
+    loop, lo, hi, worst = crossing_box(case)
+    d = _crossing_cases()[case][1]
     theta = required_angle("realised", 1.0, 0.001)
     for hybrid in (False, True):
         fast = prove_box(loop, lo, hi, theta, max_boxes=60, max_cpu=2.0, hybrid=hybrid)

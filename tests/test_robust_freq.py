@@ -141,18 +141,25 @@ def _crossing_cases(k: int = 10) -> tuple:
     raise AssertionError(f"only {len(cases)} crossing cases in 500 seeds")
 
 
-@pytest.mark.parametrize("case", range(10))
-def test_hybrid_never_robust_below_the_floor(monkeypatch, case):
-    """The hybrid is offered every failing sub-box (no radius cap); a box whose far corner
-    sits just beyond the floor along the diagonal must never be proved."""
-    monkeypatch.setattr(_robust_box, "default_max_radius", lambda *a: np.inf)
+def crossing_box(case: int) -> tuple:
+    """``(loop, lo, hi, worst)``: a box from the nominal point to just beyond the floor
+    crossing of crossing case ``case`` along its direction, and the least damping on a
+    15 x 15 grid of it and at its far corner (the sampled truth)."""
     loop, d, ts, cross = _crossing_cases()[case]
     t_far = ts[cross[0]] * 1.002            # just beyond the floor crossing
     ends = np.sort(np.stack([np.zeros(2), t_far * d]), axis=0)
     lo, hi = ends[0] - 1e-9, ends[1] + 1e-9
     grid = [np.array([a, b]) for a in np.linspace(lo[0], hi[0], 15)
             for b in np.linspace(lo[1], hi[1], 15)]
-    worst = min(_least_damping(loop, q) for q in grid + [t_far * d])
+    return loop, lo, hi, min(_least_damping(loop, q) for q in grid + [t_far * d])
+
+
+@pytest.mark.parametrize("case", range(10))
+def test_hybrid_never_robust_below_the_floor(monkeypatch, case):
+    """The hybrid is offered every failing sub-box (no radius cap); a box whose far corner
+    sits just beyond the floor along the diagonal must never be proved."""
+    monkeypatch.setattr(_robust_box, "default_max_radius", lambda *a: np.inf)
+    loop, lo, hi, worst = crossing_box(case)
     theta = required_angle("realised", 1.0, 0.001)
     res = prove_box(loop, lo, hi, theta, max_boxes=60, max_cpu=2.0, hybrid=True)
     if res.proved:
