@@ -194,3 +194,39 @@ def test_report_renders_without_eigenvalues(beam, tmp_path):
     data = json.loads(paths["json"].read_text())
     assert data["loops"]["realised"]["checks"]["winding_count_rhp"] == 0
     assert paths["plot"].stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("kind", ["ideal", "realised"])
+def test_channels_of_one_order_are_grouped(beam2, kind):
+    """A full-state LQR design (2N channels, orders 0 and 1) is counted on one virtual
+    channel per order and input; the return difference is the same function and the
+    certificate agrees with the dense one."""
+    from fsf_opt.optimise.methods import make_design
+    from verification._nyquist_bounds import point_values
+
+    beam2 = dataclasses.replace(beam2, R=np.eye(2))
+    design = make_design(beam2, "lqr")
+    loop = modal_loop(beam2, design, kind, 0)
+    assert loop.info["grouped"] and loop.p == 2 * beam2.structure.n_inputs
+    plain = dataclasses.replace(loop, **_ungrouped(beam2, design))
+    r = np.geomspace(1.0, 1e5, 40)
+    theta = math.pi / 2 + 1e-3
+    np.testing.assert_allclose(point_values(loop, r, theta).f, point_values(plain, r, theta).f,
+                               rtol=1e-9, atol=1e-12)
+    nyq = certify_design(beam2, design, loop=kind, nyquist=True)
+    dense = certify_design(beam2, design, loop=kind, nyquist=False)
+    assert nyq.loops[kind].method == METHOD
+    assert nyq.loop_verdict(kind) == dense.loop_verdict(kind) == "certified"
+
+
+def _ungrouped(problem, design):
+    """The ModalLoop fields of ``design`` with one channel per design channel."""
+    s = problem.structure
+    from verification._nyquist_cert import _factors, modal_data
+
+    phi = modal_data(problem)["phi"]
+    idx = [s.dof_index(ch.dof) for ch in design.channels]
+    W = (phi[idx].T[:, :, None] * (phi.T @ s.D)[:, None, :]).reshape(phi.shape[1], -1)
+    alpha = np.array([float(ch.order) for ch in design.channels])
+    return {"weights": W, "gain": np.asarray(design.gain, float), "alpha": alpha,
+            "factors": tuple(_factors(problem, a) for a in alpha)}

@@ -112,13 +112,34 @@ def modal_loop(problem: Problem, design: Design, kind: str, n_states: int,
     phi, k, c = d["phi"], d["k"], d["c"]
     idx = [s.dof_index(ch.dof) for ch in design.channels]
     B = phi.T @ s.D
-    W = (phi[idx].T[:, :, None] * B[:, None, :]).reshape(k.size, -1)
-    poles = -c / 2 + 1j * np.sqrt(k - c * c / 4)
+    rows = phi[idx]                                   # channel k's mode-shape row
     gain = np.asarray(design.gain, float)
     alpha = np.array([float(ch.order) for ch in design.channels])
+    grouped = _group_by_order(rows, gain, alpha)
+    if grouped is not None:
+        rows, gain, alpha = grouped
+    W = (rows.T[:, :, None] * B[:, None, :]).reshape(k.size, -1)
+    poles = -c / 2 + 1j * np.sqrt(k - c * c / 4)
     factors = () if kind == "ideal" else tuple(_factors(problem, a) for a in alpha)
     return ModalLoop(kind=kind, w=np.sqrt(k), c=c, poles=poles, weights=W, gain=gain,
-                     alpha=alpha, factors=factors, n_states=n_states)
+                     alpha=alpha, factors=factors, n_states=n_states,
+                     info={"channels": len(design.channels), "grouped": grouped is not None})
+
+
+def _group_by_order(rows: np.ndarray, gain: np.ndarray, alpha: np.ndarray):
+    """Channels of one order share their filter ``h``, so ``G* P(s) = sum over orders of
+    h_alpha(s) sum_j (G*_alpha Phi[d_alpha, j]) (Phi' D)[j, :] g_j(s)``: one virtual channel
+    per order and input, with rows ``G*_alpha Phi[d_alpha, :]`` and gain ``[I I ...]``.
+    ``(rows, gain, alpha)`` of that loop, or ``None`` when it has no fewer channels (a
+    full-state LQR design has ``2N`` channels and two orders).  Like ``Phi' D``, the
+    combined rows are formed in floating point and taken as the model's data."""
+    m = gain.shape[0]
+    orders = np.unique(alpha)
+    if m * orders.size >= alpha.size:
+        return None
+    vrows = np.vstack([gain[:, alpha == a] @ rows[alpha == a] for a in orders])
+    vgain = np.tile(np.eye(m), orders.size)
+    return vrows, vgain, np.repeat(orders, m)
 
 
 def _factors(problem: Problem, order: float) -> tuple:
