@@ -60,3 +60,17 @@ def modal_state_space(problem: Problem, *, C: np.ndarray | None = None,
     A[N:, N:] = -(phi.T @ (s.C if C is None else C) @ phi)
     B = np.vstack([np.zeros((N, s.n_inputs)), phi.T @ s.D])
     return A, B, T, T_inv
+
+
+def block_congruence(L: np.ndarray, X: np.ndarray, N: int) -> np.ndarray:
+    """``L X L'`` for a block-diagonal ``L = blkdiag(L1, L2)`` (``N x N`` blocks), block by
+    block and skipping zero blocks of ``X`` (``blkdiag(K, M)``: a quarter of the flops of
+    the dense product at thousands of DOFs).  The realised plant's weights and the thesis
+    LQR's ``Q_xi`` both use it, so that the two CAREs stay bitwise the same."""
+    blocks = (slice(0, N), slice(N, 2 * N))
+    out = np.zeros_like(X, dtype=float)
+    for i in blocks:
+        for j in blocks:
+            if np.any(X[i, j]):
+                out[i, j] = L[i, i] @ X[i, j] @ L[j, j].T
+    return out

@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fsf_opt.fractional.expanded import Channel
-from fsf_opt.model.normal_modes import modal_basis, modal_state_space
+from fsf_opt.model.normal_modes import block_congruence, modal_basis, modal_state_space
 from fsf_opt.model.problem import Problem
 
 
@@ -59,11 +59,11 @@ class Plant:
 
     def weight(self, Q: np.ndarray) -> np.ndarray:
         """A weight ``Q`` on ``x = [w; w']`` in plant coordinates, ``blkdiag(T'QT, 0)``."""
-        return self._pad(_congruence(self.T.T, Q, self.N))
+        return self._pad(block_congruence(self.T.T, Q, self.N))
 
     def covariance(self, X0: np.ndarray) -> np.ndarray:
         """A covariance ``X0`` of ``x(0)`` in plant coordinates, ``blkdiag(T^-1 X0 T^-T, 0)``."""
-        return self._pad(_congruence(self.T_inv, X0, self.N))
+        return self._pad(block_congruence(self.T_inv, X0, self.N))
 
     def _pad(self, X: np.ndarray) -> np.ndarray:
         out = np.zeros((self.n, self.n))
@@ -83,19 +83,6 @@ class Plant:
         Cd[:, : 2 * self.N] = self.T[idx]
         Cv[:, : 2 * self.N] = self.T[[self.N + j for j in idx]]
         return Cd, Cv
-
-
-def _congruence(L: np.ndarray, X: np.ndarray, N: int) -> np.ndarray:
-    """``L X L'`` for a block-diagonal ``L = blkdiag(L1, L2)`` (``N x N`` blocks), block by
-    block and skipping zero blocks of ``X`` (``blkdiag(K, M)``: a quarter of the flops of
-    the dense product at thousands of DOFs)."""
-    blocks = (slice(0, N), slice(N, 2 * N))
-    out = np.zeros_like(X, dtype=float)
-    for i in blocks:
-        for j in blocks:
-            if np.any(X[i, j]):
-                out[i, j] = L[i, i] @ X[i, j] @ L[j, j].T
-    return out
 
 
 def realised_plant(problem: Problem) -> Plant:

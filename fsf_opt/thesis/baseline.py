@@ -77,7 +77,7 @@ def _lqr(problem: Problem, model: EquivalentModel) -> LqrResult:
     50-element beam fails to reorder its Hamiltonian pencil.  The
     result is mapped back exactly: ``G = G_xi T^-1``, ``S = T^-T S_xi T^-1``.
     """
-    from fsf_opt.model.normal_modes import modal_state_space
+    from fsf_opt.model.normal_modes import block_congruence, modal_state_space
 
     s = problem.structure
     N = s.n_dof
@@ -85,7 +85,7 @@ def _lqr(problem: Problem, model: EquivalentModel) -> LqrResult:
         A_xi, B_xi, T, T_inv = modal_state_space(problem, C=model.C, K=model.K)
     else:
         A_xi, B_xi, T, T_inv = modal_state_space(problem)
-    Q_xi = T.T @ problem.Q @ T
+    Q_xi = block_congruence(T.T, problem.Q, N)
     Q_xi = 0.5 * (Q_xi + Q_xi.T)
     R = np.atleast_2d(np.asarray(problem.R, dtype=float))
     res = lqr(A_xi, B_xi, Q_xi, R, G0=newton_start(A_xi, B_xi, N, Q=Q_xi, R=R))
