@@ -117,3 +117,31 @@ def test_design_model_from_file(tmp_path):
     assert p.design_modes == 16 and design_model(p).structure.n_dof == 16
     with pytest.raises(InputError, match="fewer than the 11 sensor DOFs"):
         design_model(replace(p, design_modes=8))
+
+
+def test_cli_reports_the_design_model_and_the_gap(tmp_path, capsys):
+    import json
+
+    from fsf_opt.commands.cli import main
+
+    path = _write(tmp_path, "[design_model]\nmodes = 16\n")
+    out = tmp_path / "d"
+    assert main(["design", str(path), "--method", "transform", "--out", str(out),
+                 "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "designed on the 16 lowest of 22 modes ([design_model])" in text
+    d = json.loads((out / "design.json").read_text())
+    dm = d["info"]["design_model"]
+    assert dm["modes"] == 16 and dm["full_n_dof"] == 22
+    assert d["objective"]["ratio"] == pytest.approx(dm["ratio"] * (1 + dm["ratio_gap"]),
+                                                    rel=1e-12)
+
+
+def test_cli_bad_design_model_is_one_line(tmp_path, capsys):
+    from fsf_opt.commands.cli import main
+
+    path = _write(tmp_path, "[design_model]\nmodes = 0\n")
+    assert main(["design", str(path), "--method", "transform", "--out",
+                 str(tmp_path / "d"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "design_model.modes" in err and err.count("\n") == 1 and "Traceback" not in err
