@@ -48,3 +48,24 @@ def test_cli_scale(tmp_path, capsys):
     assert main(["bench", "--scale", "--sizes", "x", "--out", str(out)]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err
+
+
+def test_bench_cells_say_what_is_not_a_number():
+    """A margin the certificate does not give (an unstable loop decided by the
+    argument-principle count) is "n/a", not "inf"; infinities keep their sign."""
+    from fsf_opt.commands.bench import _fmt
+
+    assert _fmt(float("nan")) == "n/a"
+    assert _fmt(float("inf")) == "inf" and _fmt(float("-inf")) == "-inf"
+    assert _fmt(1.5) == "1.5"
+
+
+def test_bench_worst_mode_of_a_counted_loop():
+    from types import SimpleNamespace
+
+    from fsf_opt.commands.bench import _counted
+
+    loops = {"ideal": SimpleNamespace(verdict="unstable", checks={"winding_count_rhp": 6}),
+             "realised": SimpleNamespace(verdict="certified", checks={"winding_count_rhp": 0})}
+    assert _counted(SimpleNamespace(loops=loops)) == (
+        "ideal: 6 unstable poles (argument-principle count)")

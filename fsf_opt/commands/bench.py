@@ -82,7 +82,7 @@ def bench_row(problem, method: str, scheduler: str | None = None
         realised=cert.loop_verdict("realised"),
         realised_decay=reg.get("eigen") if isinstance(reg, dict) else None,
         worst_mode=(f"{worst['loop']}: s={worst['s_real']:+.3g}{worst['s_imag']:+.5g}i "
-                    f"(FE mode {worst['nearest_fe_mode']})") if worst else "",
+                    f"(FE mode {worst['nearest_fe_mode']})") if worst else _counted(cert),
         design_s=t1 - t0, design_cpu_s=c1 - c0,
         note=_note(design),
     )
@@ -91,6 +91,17 @@ def bench_row(problem, method: str, scheduler: str | None = None
     row["certify_cpu_s"] = time.process_time() - c1
     row["stable"] = ideal.verdict == "certified" and real.verdict == "certified"
     return row, design
+
+
+def _counted(cert) -> str:
+    """Unstable loops certified without eigenvalues (the modal Nyquist count): how many
+    poles the argument principle counts in the right half plane."""
+    out = []
+    for name, c in cert.loops.items():
+        n = c.checks.get("winding_count_rhp")
+        if c.verdict == "unstable" and isinstance(n, int) and n > 0:
+            out.append(f"{name}: {n} unstable poles (argument-principle count)")
+    return "; ".join(out)
 
 
 def _note(design) -> str:
@@ -108,8 +119,10 @@ def _fmt(v) -> str:
     if v is None:
         return ""
     if isinstance(v, float):
+        if np.isnan(v):
+            return "n/a"
         if not np.isfinite(v):
-            return "inf"
+            return "inf" if v > 0 else "-inf"
         return f"{v:.6g}" if abs(v) >= 1e-3 or v == 0 else f"{v:.3e}"
     return str(v)
 
