@@ -121,8 +121,9 @@ def run_design(args: argparse.Namespace) -> int:
     for name, v in design.info["verification"].items():
         below = (f"; {v['below_floor']} pole(s) below the damping floor, least damping "
                  f"{v['least_damping']:.2g}") if v.get("below_floor") else ""
-        print(f"  {name} loop: {v['verdict']} (margin {v['margin_rad']:.3g} rad, "
-              f"{v['method']}{below})")
+        margin = (f"{v['margin_rad']:.3g} rad" if math.isfinite(v["margin_rad"]) else
+                  "n/a")   # the modal Nyquist count of an unstable loop gives no margin
+        print(f"  {name} loop: {v['verdict']} (margin {margin}, {v['method']}{below})")
     io = design.info.get("integer_only")
     if isinstance(io, dict) and io.get("feasible") and obj:  # orders 0, 1 on the same sensors
         on = f" on the {io['on']}" if io.get("on") else ""
