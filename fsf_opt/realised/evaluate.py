@@ -105,8 +105,9 @@ _LQR_VALUES: dict[int, tuple[Problem, tuple[float, float]]] = {}
 
 def lqr_value(problem: Problem) -> tuple[float, float]:
     """``(J_lqr, J_lqr_error)``: :func:`lqr_plant`'s, cached per problem object and, from
-    :data:`~fsf_opt.realised.lqr_store.STORE_STATES` plant states on, kept across runs by
-    :mod:`fsf_opt.realised.lqr_store` (a digest of the plant and weights names it)."""
+    :data:`~fsf_opt.realised.lqr_store.STORE_STATES` modal plant states on, kept across
+    runs by :mod:`fsf_opt.realised.lqr_store` (named by a digest of the model as read,
+    :func:`~fsf_opt.realised.lqr_store.problem_key`)."""
     from fsf_opt.realised import lqr_store
 
     for cache in (_LQR_VALUES, _LQR_CACHE):
