@@ -145,3 +145,17 @@ def test_cli_bad_design_model_is_one_line(tmp_path, capsys):
                  str(tmp_path / "d"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "design_model.modes" in err and err.count("\n") == 1 and "Traceback" not in err
+
+
+def test_gap_line_names_the_unstable_loop():
+    from fsf_opt.commands.design import design_model_lines
+    from fsf_opt.fractional.design import Design
+
+    base = Design(problem="p", method="user", channels=[("y2", 0)], gain=[[1.0]])
+    dm = {"modes": 4, "full_n_dof": 9, "ratio": 1.1, "ratio_gap": None}
+    full_unstable = base.with_(objective={"stable": False}, info={"design_model": dm})
+    model_unstable = base.with_(objective={"stable": True}, info={"design_model": dm})
+    assert "full-model realised loop is unstable" in design_model_lines(full_unstable)[0]
+    assert "design model's realised loop is unstable" in design_model_lines(model_unstable)[0]
+    ok = base.with_(objective={"stable": True}, info={"design_model": dict(dm, ratio_gap=0.01)})
+    assert "full model +1 %" in design_model_lines(ok)[0]

@@ -162,8 +162,10 @@ def design_model_lines(design: Design) -> list[str]:
     if not isinstance(dm, dict):
         return []
     gap = dm.get("ratio_gap")
-    if gap is None:
-        full = "the full-model loop is unstable"
+    if not design.objective.get("stable", True):
+        full = "the full-model realised loop is unstable"
+    elif gap is None:
+        full = "the design model's realised loop is unstable"
     elif abs(gap) < INDEX_RTOL:
         full = f"full model within the index accuracy ({INDEX_RTOL:g} relative)"
     else:
