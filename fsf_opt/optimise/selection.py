@@ -55,6 +55,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from fsf_opt._errors import SolverError
+from fsf_opt._memo import PerProblem
 from fsf_opt.fractional.expanded import Channel
 
 #: Groups below this fraction of the largest scaled group norm are pruned.
@@ -157,7 +158,7 @@ def _kept_states(plant, n: int, max_frequency: float | None) -> np.ndarray | Non
     return np.flatnonzero(keep)
 
 
-_TRUNCATED_LQR: dict = {}
+_TRUNCATED_LQR = PerProblem(8)
 
 
 def _truncated_lqr(problem, loop, keep: np.ndarray):
@@ -167,23 +168,19 @@ def _truncated_lqr(problem, loop, keep: np.ndarray):
 
     n_p = loop.plant.n
     kp = keep[keep < n_p]
-    key = (id(problem), kp.tobytes())
-    hit = _TRUNCATED_LQR.get(key)
-    if hit is not None and hit[0] is problem:
-        return hit[1]
+    hit = _TRUNCATED_LQR.get(problem, kp.tobytes())
+    if hit is not None:
+        return hit
     ix = np.ix_(kp, kp)
     A, B = loop.A[ix], loop.B[kp]
     n_modes = int(np.sum(kp < loop.plant.N))
     Q = loop.Q[ix]
     cost = lqr_cost(A, B, Q, loop.R, loop.X0[ix],
                     G0=newton_start(A, B, n_modes, Q=Q, R=loop.R))
-    if len(_TRUNCATED_LQR) >= 8:
-        _TRUNCATED_LQR.clear()
-    _TRUNCATED_LQR[key] = (problem, cost)
-    return cost
+    return _TRUNCATED_LQR.put(problem, cost, kp.tobytes())
 
 
-_SCREENING: dict[int, tuple] = {}
+_SCREENING = PerProblem(8)
 
 
 def screening_problem(problem):
@@ -192,14 +189,9 @@ def screening_problem(problem):
     per problem object) is solved once for the selection and every polish."""
     if problem.sections <= SCREEN_SECTIONS:
         return problem
-    hit = _SCREENING.get(id(problem))
-    if hit is not None and hit[0] is problem:
-        return hit[1]
-    screen = dataclasses.replace(problem, sections=SCREEN_SECTIONS)
-    if len(_SCREENING) >= 8:
-        _SCREENING.clear()
-    _SCREENING[id(problem)] = (problem, screen)
-    return screen
+    hit = _SCREENING.get(problem)
+    return hit if hit is not None else _SCREENING.put(
+        problem, dataclasses.replace(problem, sections=SCREEN_SECTIONS))
 
 
 def group_channels(dofs: Sequence[str], orders: Sequence) -> tuple[Channel, ...]:

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fsf_opt._errors import SolverError
+from fsf_opt._memo import PerProblem
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import Problem, initial_covariance
 from fsf_opt.realised.plant import Plant, realised_plant
@@ -50,9 +51,8 @@ def realised_loop(problem: Problem, channels) -> RealisedLoop:
                         Q=aug.embed(Q, "Q"), X0=aug.embed(X0, "X0"), R=problem.R, plant=plant)
 
 
-_LQR_CACHE: dict[int, tuple[Problem, object]] = {}
 #: Problems whose LQR solution is kept (``S`` is dense, ``n x n``).
-_LQR_CACHE_SIZE = 8
+_LQR_CACHE = PerProblem(8)
 
 
 def lqr_plant(problem: Problem):
@@ -62,9 +62,9 @@ def lqr_plant(problem: Problem):
     a realised loop of that problem reuses it (:func:`loop_lqr`); its error bound is
     :func:`lqr_bound_error`.
     """
-    hit = _LQR_CACHE.get(id(problem))
-    if hit is not None and hit[0] is problem:
-        return hit[1]
+    hit = _LQR_CACHE.get(problem)
+    if hit is not None:
+        return hit
     from fsf_opt.realised.lqr_cost import lqr_cost
     from fsf_opt.thesis.lqr import newton_start
 
@@ -74,10 +74,7 @@ def lqr_plant(problem: Problem):
     if cost is None:
         cost = lqr_cost(plant.A, plant.B, Q, problem.R, X0,
                         G0=newton_start(plant.A, plant.B, plant.N, Q=Q, R=problem.R))
-    if len(_LQR_CACHE) >= _LQR_CACHE_SIZE:
-        _LQR_CACHE.clear()
-    _LQR_CACHE[id(problem)] = (problem, cost)
-    return cost
+    return _LQR_CACHE.put(problem, cost)
 
 
 def _modal_lqr(plant: Plant, Q, R, X0):
@@ -100,7 +97,8 @@ def _modal_lqr(plant: Plant, Q, R, X0):
                    bracket={k: v for k, v in b.items() if k != "S"})
 
 
-_LQR_VALUES: dict[int, tuple[Problem, tuple[float, float]]] = {}
+#: ``(J_lqr, J_lqr_error)`` of problems whose value came from the store.
+_LQR_VALUES = PerProblem(8)
 
 
 def lqr_value(problem: Problem) -> tuple[float, float]:
@@ -110,14 +108,11 @@ def lqr_value(problem: Problem) -> tuple[float, float]:
     :func:`~fsf_opt.realised.lqr_store.problem_key`)."""
     from fsf_opt.realised import lqr_store
 
-    for cache in (_LQR_VALUES, _LQR_CACHE):
-        hit = cache.get(id(problem))
-        if hit is not None and hit[0] is problem:
-            v = hit[1]
-            return v if isinstance(v, tuple) else (float(v.J), float(v.J_error))
-    s = problem.structure
-    n_plant = 2 * s.n_dof                   # modal states (filter states come on top)
-    if n_plant < lqr_store.STORE_STATES:
+    stored = _LQR_VALUES.get(problem)
+    if stored is not None:
+        return stored
+    n_plant = 2 * problem.structure.n_dof    # modal states (filter states come on top)
+    if _LQR_CACHE.get(problem) is not None or n_plant < lqr_store.STORE_STATES:
         cost = lqr_plant(problem)
         return float(cost.J), float(cost.J_error)
     key = lqr_store.problem_key(problem)
@@ -126,10 +121,7 @@ def lqr_value(problem: Problem) -> tuple[float, float]:
         cost = lqr_plant(problem)
         value = (float(cost.J), float(cost.J_error))
         lqr_store.remember(key, *value, meta={"problem": problem.name, "states": n_plant})
-    if len(_LQR_VALUES) >= _LQR_CACHE_SIZE:
-        _LQR_VALUES.clear()
-    _LQR_VALUES[id(problem)] = (problem, value)
-    return value
+    return _LQR_VALUES.put(problem, value)
 
 
 def lqr_bound(problem: Problem) -> float:

@@ -6,8 +6,8 @@ problem needs the same number.  From :data:`STORE_STATES` modal plant states on,
 result ``(J_lqr, J_lqr_error)`` is kept in a small JSON file named by a SHA-256 digest of
 everything it depends on (:func:`problem_key`: the model's matrices, the weights, the
 ``X0`` spec; their shapes and IEEE bytes) and :data:`STORE_VERSION` with the package
-version.  A changed
-model, weight or solver gives a new name; nothing is ever looked up by problem name.
+version.  A changed model, weight or solver gives a new name; nothing is ever looked up
+by problem name.
 
 The folder is ``$FSF_OPT_CACHE`` if set (an empty value or ``off`` turns the store off),
 else ``$XDG_CACHE_HOME/fsf-opt``, else ``~/.cache/fsf-opt``.  Files are written
