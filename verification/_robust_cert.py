@@ -98,6 +98,57 @@ def loop_verdict(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, names: tuple,
     return out
 
 
+def lowrank_verdict(problem: Problem, design: Design, unc: Uncertainty, loop: AffineLoop,
+                    *, floor: float, max_cpu: float, seed: int = 0, progress=None
+                    ) -> dict | None:
+    """Robust verdict of a beam-like loop by the frequency-domain low-rank box proof
+    (:mod:`verification._lowrank_proof`), or ``None`` when that proof does not apply.
+
+    The worst-case search runs first (a point where the exact eigen test finds an
+    unstable pole makes the loop "not robust"); then the box is proved at the floor
+    (robust) or, failing that, at damping 0 (marginal: stable, floor not proved)."""
+    from ._lowrank_model import lowrank_loop, not_applicable
+    from ._lowrank_proof import prove_lowrank
+
+    if not_applicable(problem, unc, floor) is not None:
+        return None
+    t0 = time.process_time()
+    names = unc.names
+    wc = worst_case(loop, *unc.box(), seed=seed)
+    point = dict(zip(names, (float(x) for x in wc.q), strict=True))
+    theta0 = required_angle(loop.kind, loop.order, 0.0)
+    out = {"worst_point": point, "worst_margin_rad": wc.margin_rad,
+           "worst_damping": _damping_of(wc.margin_rad + theta0, loop.kind, loop.order),
+           "search_evaluations": wc.evaluations, "floor": floor,
+           "method": "frequency-domain low-rank box proof (scaled time)"}
+    if wc.margin_rad < 0:
+        return None                     # loop_verdict re-checks and reports the point
+    lr = lowrank_loop(problem, design, unc, loop.kind)
+    left = lambda: max(1.0, max_cpu - (time.process_time() - t0))  # noqa: E731
+    res = prove_lowrank(lr, floor, max_cpu=left(), progress=progress)
+    verdict = "robust" if res.proved else None
+    if not res.proved and floor > 0 and out["worst_damping"] < floor:
+        stab = prove_lowrank(lr, 0.0, max_cpu=left(), progress=progress)
+        verdict = "marginal" if stab.proved else None
+        res = stab if stab.proved else res
+    out.update(proof=res.to_dict(), lowrank_checks=lr.checks, boxes=res.tested,
+               boxes_proved=res.cells, n_remaining=0 if res.proved else len(res.remaining),
+               proved_damping=float(np.sin(res.delta)) if res.proved else None,
+               proved_margin_rad=None, remaining=[], cpu_s=time.process_time() - t0)
+    cells = f"{res.cells} cells (segment x sub-box), tail |s| >= {res.R:.4g}"
+    if verdict == "robust":
+        why = (f"{out['method']}, proved on {cells}: every pole damped at least "
+               f"{floor:.3g} (the floor) over the whole box")
+    elif verdict == "marginal":
+        why = (f"{out['method']}: stable over the whole box ({cells}); below the floor "
+               f"{floor:.3g} at {_point_text(point)} (damping {out['worst_damping']:.3g})")
+    else:
+        verdict = "inconclusive"
+        why = f"{out['method']}: {res.reason}"
+    out.update(verdict=verdict, reason=why)
+    return out
+
+
 def _point_text(point: dict) -> str:
     return ", ".join(f"{k} = {v:.5g}" for k, v in point.items())
 
@@ -174,7 +225,11 @@ def robust_certificate(problem: Problem, design: Design, unc: Uncertainty, loop:
         for name, al in loops.items():
             say(f"robust {prefix}{name} loop: {al.A_fix.shape[0]} states, box "
                 f"{u.describe()}")
-            out["loops"][prefix + name] = loop_verdict(
+            v = None
+            if prefix:
+                v = lowrank_verdict(prob, des, u, al, floor=floor, max_cpu=max_cpu,
+                                    seed=seed, progress=progress)
+            out["loops"][prefix + name] = v or loop_verdict(
                 al, *u.box(), u.names, floor=floor, max_cpu=max_cpu, max_boxes=max_boxes,
                 seed=seed)
         if samples and not prefix:
