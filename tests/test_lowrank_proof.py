@@ -19,6 +19,7 @@ from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import load_problem
 from fsf_opt.realised.variants import design_realisation
 from verification._affine_loop import loops_for
+from verification._lowrank_bounds import controller_variation, permanent_excess
 from verification._lowrank_model import lowrank_loop, lowrank_value, not_applicable
 from verification._lowrank_proof import prove_lowrank, tail_bound, tail_radius
 from verification._nyquist_bounds import channel_values
@@ -162,3 +163,38 @@ def test_truth_model_proved_over_the_box(abe, kind):
     td = truth_design(design, labels, tp)
     res = prove_lowrank(lowrank_loop(tp, td, tp.uncertainty, kind), FLOOR, max_cpu=120)
     assert res.proved, res.reason
+
+
+def test_permanent_excess_bounds_determinants():
+    """perm(I + Y) - 1 (Ryser) equals the brute-force permanent and bounds |det(I + X) -
+    1| for random complex X with |X| <= Y; a one-row perturbation costs its diagonal."""
+    rng = np.random.default_rng(5)
+    for n in (3, 5, 7):
+        Y = rng.uniform(0, 0.4, (n, n))
+        perm = sum(np.prod([(np.eye(n) + Y)[i, p[i]] for i in range(n)])
+                   for p in itertools.permutations(range(n)))
+        assert permanent_excess(Y[None])[0] == pytest.approx(perm - 1, rel=1e-9)
+        assert permanent_excess(Y[None])[0] >= perm - 1
+        for _ in range(20):
+            X = Y * np.exp(2j * np.pi * rng.random((n, n))) * rng.random((n, n))
+            assert abs(np.linalg.det(np.eye(n) + X) - 1) <= permanent_excess(Y[None])[0]
+    row = np.zeros((5, 5))
+    row[2] = [0.1, 0.2, 0.3, 0.4, 0.5]
+    assert permanent_excess(row[None])[0] == pytest.approx(0.3, abs=1e-13)
+
+
+@pytest.mark.parametrize("kind", ["ideal", "realised"])
+def test_controller_variation_covers_sampled_values(abe, kind):
+    """The bound on |h(s) - h(s0)| over a radial segment holds at 200 points of it (the
+    realised bound through the filters' logarithmic derivative)."""
+    problem, design = abe
+    ch = lowrank_loop(problem, design, problem.uncertainty, kind).channels
+    theta = math.pi / 2 + 1e-3
+    for ra, rb in ((3.0, 3.6), (900.0, 1100.0), (2.2e4, 2.6e4)):
+        r0 = np.array([(ra + rb) / 2])
+        h0, eh = channel_values(ch, r0, theta)
+        dh = controller_variation(ch, np.array([ra]), np.array([rb]), theta, r0,
+                                  np.abs(h0) + eh)
+        h, _ = channel_values(ch, np.linspace(ra, rb, 200), theta)
+        assert np.all(np.abs(h - h0) <= dh * (1 + 1e-12))
+        assert np.all(dh <= 3 * np.max(np.abs(h - h0), axis=0) + 1e-9 * np.abs(h0))

@@ -24,13 +24,13 @@ def controller_variation(ch, ra, rb, theta, r0, h0abs):
     Realised channels ``h = g s^e prod phi_i`` through the logarithmic derivative: for
     ``phi = kappa + rho/(s - pi)`` it is ``1/(s - z) - 1/(s - pi)`` (zero ``z = pi -
     rho/kappa``), at most ``|rho/kappa| / (d_z d_pi)`` on the segment (``1/d_pi`` when
-    ``kappa = 0``), so ``|h~(s)/h~(s_0) - 1| <= e^Lam - 1`` with ``Lam`` the segment length
-    times the sum of those bounds.  The telescoping product bound of
-    :func:`verification._nyquist_bounds.channel_variation` grows like ``(1 + d)^k`` over
-    ``k`` sections; this one like the true ``alpha L / r``."""
+    ``kappa = 0``), so ``|h~(s)/h~(s_0) - 1| <= e^Lam - 1`` with ``Lam`` the largest
+    distance from ``s_0`` on the segment times the sum of those bounds.  The telescoping
+    product bound of :func:`verification._nyquist_bounds.channel_variation` grows like
+    ``(1 + d)^k`` over ``k`` sections; this one like the true ``alpha L / r``."""
     if ch.kind == "ideal":
         return channel_variation(ch, ra, rb, theta, r0)[1]
-    L = rb - ra
+    L = np.maximum(rb - r0, r0 - ra)                  # farthest point from s_0
     out = []
     for c, (e, _g, kappa, rho, pi) in enumerate(ch.factors):
         lam = np.zeros(ra.shape)
@@ -78,7 +78,7 @@ def permanent_excess(Y: np.ndarray) -> np.ndarray:
     with np.errstate(over="ignore", invalid="ignore"):
         terms = np.prod(A @ subs.T, axis=-2)                          # (..., 2^n - 1)
         perm = terms @ sign
-        err = 4 * (n + 2) * U * np.sum(np.abs(terms), axis=-1)
+        err = (4 * n + 2 ** n) * U * np.sum(np.abs(terms), axis=-1)   # products, sum
     out = perm - 1 + err
     return np.where(np.all(np.isfinite(Y), axis=(-2, -1)), np.maximum(out, 0), np.inf)
 

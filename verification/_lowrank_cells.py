@@ -259,22 +259,34 @@ def _vertices(loop, nk, top, bord, zfac, plo, phi, E_seg, E_a, E_z, d, lo, hi):
     parts = [W0 @ (X * scale[:, 0]) for X in (E_seg, E_a, E_z)]           # shares only
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         Y = (dlt + WE) * (1 + SLACK)
-        # perm(I + Y) is invariant under the diagonal similarity by the column scaling
-        # (Y = D_c^-1 |B^-1| E D_c), so one permanent of the vertices' entrywise maximum
-        # in unscaled coordinates serves every vertex of the cell.
-        a_ = permanent_excess(Y)
         b_ = np.prod(1 + np.sum(dlt, axis=3) * (1 + SLACK), axis=-1) - 1
         c = np.linalg.det(Bt) / (np.prod(rs, axis=-1) * np.prod(cs, axis=-1))
-        rad = (np.abs(c) * (a_ + b_) / (1 - b_) + 4 * nx * U * np.abs(c)) * (1 + SLACK)
-    bad = ~good | ~(b_ < 0.25) | ~np.isfinite(rad) | ~np.isfinite(c)
-    rad = np.where(bad, np.inf, rad)
-    marg = _hull_margin(c, rad)
+        bad = ~good | ~(b_ < 0.25) | ~np.isfinite(c)
+
+        # perm(I + Y) <= prod_i (1 + sum_j Y_ij): try that cheap bound first, and pay
+        # for the permanent (per vertex) only on the cells it does not prove.
+        rows = np.prod(1 + np.sum(Y, axis=3), axis=-1) - 1
+        rad = (np.abs(c) * (rows + b_) / (1 - b_) + 4 * nx * U * np.abs(c)) * (1 + SLACK)
+        rad = np.where(bad | ~np.isfinite(rad), np.inf, rad)
+        marg = _hull_margin(c, rad)
+        need = ~(marg > 8 * U * np.max(np.abs(c), axis=1))
+        if need.any():
+            rad[need] = _perm_radius(Y[need], c[need], b_[need], bad[need], nx)
+            marg[need] = _hull_margin(c[need], rad[need])
     shares = np.stack([np.sum(X, axis=(1, 2)) for X in parts], 1)
     split = _choose_split(loop, nk, c, rad, corners, shares, d, lo, hi)
     size = np.maximum(np.mean(np.abs(c), axis=1), 1e-300)
     # Re(conj(u) c_v) itself carries a rounding of a few units of |c_v|.
     ok = marg > 8 * U * np.max(np.abs(c), axis=1)
     return ok, split, marg / size
+
+
+def _perm_radius(Y, c, b_, bad, nx):
+    """Vertex disk radii from the permanent bound ``a = perm(I + Y) - 1``."""
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        r = (np.abs(c) * (permanent_excess(Y) + b_) / (1 - b_) + 4 * nx * U * np.abs(c)) \
+            * (1 + SLACK)
+    return np.where(bad | ~np.isfinite(r), np.inf, r)
 
 
 def _hull_margin(c: np.ndarray, rad: np.ndarray) -> np.ndarray:

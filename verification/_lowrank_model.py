@@ -171,6 +171,9 @@ def not_applicable(problem: Problem, unc: Uncertainty, floor: float) -> str | No
     if s.is_viscoelastic:
         return "the structure is viscoelastic"
     for p in unc.parameters:
+        if not p.low <= p.nominal <= p.high:
+            return (f"the nominal {p.name} = {p.nominal:g} is outside its box (the proof "
+                    "counts the poles at the nominal point)")
         if p.dKV is not None:
             return f"parameter {p.name!r} changes K_V"
         if p.dC is not None and p.name != "damping_ratio":

@@ -34,7 +34,7 @@ COLUMNS = ("problem", "method", "sensors", "channels", "ratio", "ideal", "ideal_
            "design_cpu_s", "certify_s", "certify_cpu_s", "note")
 #: CPU seconds per loop of the box certificate in a bench row (``robust``, ``truth``);
 #: an ``nlp-robust`` row keeps its own design certificate (the method's default budget).
-BENCH_ROBUST_CPU = 12.0
+BENCH_ROBUST_CPU = 30.0
 
 
 def applicable_methods(problem) -> list[str]:

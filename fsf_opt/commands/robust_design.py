@@ -10,13 +10,14 @@ certificate is built here and handed in as a callable (:func:`box_check`):
    is returned at once as a new scenario;
 2. otherwise the **box certificate** of the design model's loops
    (:func:`verification._robust_cert.robust_certificate`, within ``max_cpu`` CPU
-   seconds per loop) and the truth model's loops **certified at the nominal parameters**
-   (:mod:`verification._truth_nominal`; the truth model's own box proof is left to
-   ``fsf-opt certify --robust``, which reports it): ``robust`` (box proved and every
-   truth loop certified with the floor met) ends the loop; the worst points of
-   ``marginal`` / ``not robust`` loops become scenarios, a truth loop below the floor
-   tightens the truth scenario; ``inconclusive`` without a point ends it with that
-   verdict.
+   seconds per loop) and of the truth model's loops over the same box, when the
+   frequency-domain low-rank proof applies to it (:func:`truth_box_applies`; the
+   40-element ABE beam); otherwise the truth model's loops are **certified at the
+   nominal parameters** (:mod:`verification._truth_nominal`).  ``robust`` (every box
+   proved, or box proved and every truth loop certified with the floor met) ends the
+   loop; the worst points of ``marginal`` / ``not robust`` loops become scenarios, a
+   truth loop below the floor tightens the truth scenario; ``inconclusive`` without a
+   point ends it with that verdict.
 """
 
 from __future__ import annotations
@@ -103,15 +104,32 @@ def box_check(problem, unc: Uncertainty, *, floor: float, loop: str = "both",
                     "truth_points": tpts}
         say("nlp robust: worst-case search finds no point below the floor; box certificate")
         rob = robust_certificate(problem, design, unc, loop, floor=floor, max_cpu=max_cpu,
-                                 max_boxes=DESIGN_CERT_BOXES, truth=False, seed=seed)
+                                 max_boxes=DESIGN_CERT_BOXES, truth=truth_box, seed=seed)
+        bad = ("not robust", "marginal")
         pts = [np.array(list(v["worst_point"].values()), dtype=float)
-               for v in rob["loops"].values() if v["verdict"] in ("not robust", "marginal")]
-        out = {"verdict": rob["verdict"], "points": pts, "truth_points": [],
+               for k, v in rob["loops"].items()
+               if v["verdict"] in bad and not k.startswith("truth")]
+        tbad = [k for k, v in rob["loops"].items() if k.startswith("truth")
+                and v["verdict"] in bad]
+        out = {"verdict": rob["verdict"], "points": pts, "truth_points": [None] * bool(tbad),
                "loops": {k: summary(v) for k, v in rob["loops"].items()}}
-        if truth:
+        if truth and not truth_box:
             out.update(_truth_at_nominal(problem, design, loop, floor, rob["verdict"]))
         return out
+
+    truth_box = truth and truth_box_applies(problem, floor)
     return check
+
+
+def truth_box_applies(problem, floor: float) -> bool:
+    """Whether the truth model's loops get their box proof inside the design loop: only
+    when the frequency-domain low-rank proof applies to it (about 12 CPU s per loop on
+    the 40-element ABE beam); otherwise they are certified at the nominal parameters."""
+    from fsf_opt.model.truth import truth_problem
+    from verification._lowrank_model import not_applicable
+
+    tp, _ = truth_problem(problem)
+    return not_applicable(tp, tp.uncertainty or problem.uncertainty, floor) is None
 
 
 def _truth_at_nominal(problem, design: Design, loop: str, floor: float, box: str) -> dict:
