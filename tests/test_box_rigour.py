@@ -147,3 +147,15 @@ def test_cached_quadratic_parts_match_the_direct_sums():
                            np.triu(np.outer(w, w), 1)))
         assert np.all(np.abs(b.quad_min(e) - ref) <= 1e-14 * size)
     assert np.array_equal(b.quad_size(), size)
+
+
+def test_rounding_slack_covers_many_parameters():
+    """The allowance of the sector test grows with the parameter count (quadratic terms):
+    the old fixed 1e-13 up to 22 parameters, more beyond (a 40-element per-element box
+    has 83)."""
+    from verification._robust_box import rounding_slack
+
+    u = np.finfo(float).eps / 2
+    assert rounding_slack(5) == 1e-13
+    for K in (23, 40, 83, 400):
+        assert rounding_slack(K) >= (K * K / 2 + K + 20) * u

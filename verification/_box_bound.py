@@ -143,8 +143,8 @@ class BoxBound:
     def quad_min(self, e: complex) -> np.ndarray:
         """Lower bound of ``Im(e sum_kl delta_k delta_l psi_ikl)`` over the box, per ``i``:
         ``sum_k min(0, a_kk w_k^2) - sum_{k<l} |a_kl + a_lk| w_k w_l`` (evaluated in
-        floating point: its rounding, a few ``U`` times :meth:`quad_size`, lies inside the
-        ``1e-13`` margin of :func:`verification._robust_box._set_min`)."""
+        floating point: its rounding, at most ``(8 + K + K (K - 1) / 2) U`` times
+        :meth:`quad_size`, is inside :func:`verification._robust_box.rounding_slack`)."""
         if self.psi is None:
             return np.zeros(self.lam.size)
         dg, up, lo, ww = self._quad_parts

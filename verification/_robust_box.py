@@ -65,6 +65,18 @@ def required_angle(kind: str, order: float, zeta: float) -> float:
     return base * order if kind == "ideal" else base
 
 
+def rounding_slack(K: int) -> float:
+    """Relative allowance for the floating-point evaluation of :func:`_set_min` with
+    ``K`` parameters: the direction ``e`` and each product ``Im(x e)`` carry at most
+    ``5 u |x|``; the sum of ``K`` linear terms ``(K + 6) u``, the ``K (K + 1) / 2``
+    quadratic terms of :meth:`~verification._box_bound.BoxBound.quad_min` ``(8 + K +
+    K (K - 1) / 2) u`` and the assembly ``3 u``, each relative to its part of the scale
+    ``|lambda| + |phi| w + rho + quad_size``: in all at most ``(K^2 / 2 + K + 20) u``
+    times the scale.  Doubled, and never below the ``1e-13`` used before (which it is
+    up to ``K = 22``)."""
+    return max(1e-13, 2.0 * (0.5 * K * K + K + 20) * np.finfo(float).eps / 2)
+
+
 def _set_min(b: BoxBound, rho, ang) -> np.ndarray:
     """Lower bound of ``Im(z e^{-i ang})`` over ``Z_i + disk(rho)`` for every set ``i``
     (with the second-order centre motion of ``b.psi``, :meth:`BoxBound.quad_min`)."""
@@ -72,16 +84,15 @@ def _set_min(b: BoxBound, rho, ang) -> np.ndarray:
     lin = np.abs((b.phi * e).imag) @ b.w
     val = (b.lam * e).imag - lin - rho + b.quad_min(e)
     scale = np.abs(b.lam) + np.abs(b.phi) @ b.w + rho + b.quad_size()
-    return val - 1e-13 * scale
+    return val - rounding_slack(b.w.size) * scale
 
 
 def _region_parts(b: BoxBound, theta: float) -> tuple[np.ndarray, np.ndarray]:
     """``(base, s0)`` of :func:`_sets_in_region` for every set and direction (columns):
     ``base = Im(lambda e) - sum_k w_k |Im(phi_k e)| + quad_min(e)`` and ``s0 = |lambda| +
-    |phi| w + quad_size``, so that ``_set_min(b, rho, ang) = base - rho - 1e-13 (s0 +
-    rho)`` up to the order of the floating-point operations (a few ``U`` times the
-    scale, inside the ``1e-13`` margin).  They do not depend on ``rho``: kept per box
-    and ``theta`` (speed only)."""
+    |phi| w + quad_size``, so that ``_set_min(b, rho, ang) = base - rho - slack (s0 +
+    rho)`` (:func:`rounding_slack`) up to the order of the floating-point operations.
+    They do not depend on ``rho``: kept per box and ``theta`` (speed only)."""
     cache = b.region_cache
     got = cache.get(theta)
     if got is None:
@@ -101,7 +112,7 @@ def _sets_in_region(b: BoxBound, rho, theta: float) -> np.ndarray:
     :data:`_N_PHI` directions (:func:`_set_min`, through :func:`_region_parts`)."""
     base, s0 = _region_parts(b, theta)
     rho = np.broadcast_to(np.asarray(rho, float), s0.shape)
-    val = base - rho[:, None] - 1e-13 * (s0 + rho)[:, None]
+    val = base - rho[:, None] - rounding_slack(b.w.size) * (s0 + rho)[:, None]
     return np.all(val > 0, axis=1) if theta > np.pi / 2 else np.any(val > 0, axis=1)
 
 

@@ -43,28 +43,45 @@ def _damping_of(theta: float, kind: str, order: float) -> float:
     return float(np.sin(min(phys, np.pi) - np.pi / 2))
 
 
-def loop_verdict(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, names: tuple, *,
-                 floor: float, max_cpu: float, max_boxes: int, seed: int = 0) -> dict:
-    """Robust verdict of one affine loop over ``[lo, hi]`` (module docstring)."""
-    from ._eigen import eigen_test
-
-    t0 = time.process_time()
+def _search(loop: AffineLoop, lo, hi, names: tuple, floor: float, seed: int
+            ) -> tuple:
+    """The worst-case search: ``(wc, point, out)`` with the record's first fields."""
     wc = worst_case(loop, lo, hi, seed=seed)
     point = dict(zip(names, (float(x) for x in wc.q), strict=True))
     theta0 = required_angle(loop.kind, loop.order, 0.0)
-    theta_f = required_angle(loop.kind, loop.order, floor)
-    n = round(1 / loop.order) if loop.kind == "ideal" else 1
     out = {"worst_point": point, "worst_margin_rad": wc.margin_rad,
            "worst_damping": _damping_of(wc.margin_rad + theta0, loop.kind, loop.order),
            "search_evaluations": wc.evaluations, "floor": floor}
-    if wc.margin_rad < 0:
-        rep = eigen_test(loop.matrix(wc.q), loop.order)
-        if not rep.stable:
-            s = complex(wc.eigenvalue) ** n
-            out.update(verdict="not robust", unstable_pole={"s_real": s.real,
-                       "s_imag": abs(s.imag)}, cpu_s=time.process_time() - t0,
-                       reason=f"unstable at {_point_text(point)} (exact eigen test)")
-            return out
+    return wc, point, out
+
+
+def _refuted(loop: AffineLoop, wc, point: dict, out: dict, t0: float) -> dict | None:
+    """The "not robust" record when the exact eigen test confirms the search's point."""
+    from ._eigen import eigen_test
+
+    if wc.margin_rad >= 0:
+        return None
+    rep = eigen_test(loop.matrix(wc.q), loop.order)
+    if rep.stable:
+        return None
+    n = round(1 / loop.order) if loop.kind == "ideal" else 1
+    s = complex(wc.eigenvalue) ** n
+    out.update(verdict="not robust", unstable_pole={"s_real": s.real, "s_imag": abs(s.imag)},
+               cpu_s=time.process_time() - t0,
+               reason=f"unstable at {_point_text(point)} (exact eigen test)")
+    return out
+
+
+def loop_verdict(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray, names: tuple, *,
+                 floor: float, max_cpu: float, max_boxes: int, seed: int = 0) -> dict:
+    """Robust verdict of one affine loop over ``[lo, hi]`` (module docstring)."""
+    t0 = time.process_time()
+    wc, point, out = _search(loop, lo, hi, names, floor, seed)
+    refuted = _refuted(loop, wc, point, out, t0)
+    if refuted is not None:
+        return refuted
+    theta0 = required_angle(loop.kind, loop.order, 0.0)
+    theta_f = required_angle(loop.kind, loop.order, floor)
     target = theta_f if wc.margin_rad + theta0 >= theta_f else theta0
     res = prove_box(loop, lo, hi, target, max_boxes=max_boxes,
                     max_cpu=max(1.0, max_cpu - (time.process_time() - t0)),
@@ -104,33 +121,33 @@ def lowrank_verdict(problem: Problem, design: Design, unc: Uncertainty, loop: Af
     """Robust verdict of a beam-like loop by the frequency-domain low-rank box proof
     (:mod:`verification._lowrank_proof`), or ``None`` when that proof does not apply.
 
-    The worst-case search runs first (a point where the exact eigen test finds an
-    unstable pole makes the loop "not robust"); then the box is proved at the floor
-    (robust) or, failing that, at damping 0 (marginal: stable, floor not proved)."""
+    The box is proved at the floor (robust: the proof covers every point, so no search
+    is needed); failing that the worst-case search runs (a point where the exact eigen
+    test finds an unstable pole makes the loop "not robust"; a point below the floor
+    asks for the proof at damping 0: marginal, stable but below the floor)."""
     from ._lowrank_model import lowrank_loop, not_applicable
     from ._lowrank_proof import prove_lowrank
 
     if not_applicable(problem, unc, floor) is not None:
         return None
     t0 = time.process_time()
-    names = unc.names
-    wc = worst_case(loop, *unc.box(), seed=seed)
-    point = dict(zip(names, (float(x) for x in wc.q), strict=True))
-    theta0 = required_angle(loop.kind, loop.order, 0.0)
-    out = {"worst_point": point, "worst_margin_rad": wc.margin_rad,
-           "worst_damping": _damping_of(wc.margin_rad + theta0, loop.kind, loop.order),
-           "search_evaluations": wc.evaluations, "floor": floor,
-           "method": "frequency-domain low-rank box proof (scaled time)"}
-    if wc.margin_rad < 0:
-        return None                     # loop_verdict re-checks and reports the point
     lr = lowrank_loop(problem, design, unc, loop.kind)
     left = lambda: max(1.0, max_cpu - (time.process_time() - t0))  # noqa: E731
+    method = "frequency-domain low-rank box proof (scaled time)"
     res = prove_lowrank(lr, floor, max_cpu=left(), progress=progress)
-    verdict = "robust" if res.proved else None
-    if not res.proved and floor > 0 and out["worst_damping"] < floor:
-        stab = prove_lowrank(lr, 0.0, max_cpu=left(), progress=progress)
-        verdict = "marginal" if stab.proved else None
-        res = stab if stab.proved else res
+    verdict, out = None, {"floor": floor, "method": method}
+    if res.proved:
+        verdict = "robust"              # no search needed: the proof covers every point
+    else:
+        wc, point, out = _search(loop, *unc.box(), unc.names, floor, seed)
+        out["method"] = method
+        refuted = _refuted(loop, wc, point, out, t0)
+        if refuted is not None:
+            return refuted
+        if floor > 0 and out["worst_damping"] < floor:
+            stab = prove_lowrank(lr, 0.0, max_cpu=left(), progress=progress)
+            verdict = "marginal" if stab.proved else None
+            res = stab if stab.proved else res
     out.update(proof=res.to_dict(), lowrank_checks=lr.checks, boxes=res.tested,
                boxes_proved=res.cells, n_remaining=0 if res.proved else len(res.remaining),
                proved_damping=float(np.sin(res.delta)) if res.proved else None,
