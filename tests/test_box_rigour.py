@@ -153,7 +153,7 @@ def test_rounding_slack_covers_many_parameters():
     """The allowance of the sector test grows with the parameter count (quadratic terms):
     the old fixed 1e-13 up to 22 parameters, more beyond (a 40-element per-element box
     has 83)."""
-    from verification._robust_box import rounding_slack
+    from verification._box_bound import rounding_slack
 
     u = np.finfo(float).eps / 2
     assert rounding_slack(5) == 1e-13

@@ -144,7 +144,7 @@ class BoxBound:
         """Lower bound of ``Im(e sum_kl delta_k delta_l psi_ikl)`` over the box, per ``i``:
         ``sum_k min(0, a_kk w_k^2) - sum_{k<l} |a_kl + a_lk| w_k w_l`` (evaluated in
         floating point: its rounding, at most ``(8 + K + K (K - 1) / 2) U`` times
-        :meth:`quad_size`, is inside :func:`verification._robust_box.rounding_slack`)."""
+        :meth:`quad_size`, is inside :func:`rounding_slack`)."""
         if self.psi is None:
             return np.zeros(self.lam.size)
         dg, up, lo, ww = self._quad_parts
@@ -187,6 +187,19 @@ class BoxBound:
     @cached_property
     def _quad_size(self) -> np.ndarray:
         return np.einsum("ikl,k,l->i", np.abs(self.psi), self.w, self.w)
+
+
+def rounding_slack(K: int) -> float:
+    """Relative allowance for the floating-point evaluation of
+    :func:`verification._robust_box._set_min` with
+    ``K`` parameters: the direction ``e`` and each product ``Im(x e)`` carry at most
+    ``5 u |x|``; the sum of ``K`` linear terms ``(K + 6) u``, the ``K (K + 1) / 2``
+    quadratic terms of :meth:`~verification._box_bound.BoxBound.quad_min` ``(8 + K +
+    K (K - 1) / 2) u`` and the assembly ``3 u``, each relative to its part of the scale
+    ``|lambda| + |phi| w + rho + quad_size``: in all at most ``(K^2 / 2 + K + 20) u``
+    times the scale.  Doubled, and never below the ``1e-13`` used before (which it is
+    up to ``K = 22``)."""
+    return max(1e-13, 2.0 * (0.5 * K * K + K + 20) * _U)
 
 
 def box_bound(loop: AffineLoop, lo: np.ndarray, hi: np.ndarray) -> BoxBound:

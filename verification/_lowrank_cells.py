@@ -62,7 +62,7 @@ def _halfwidth(pair):
     return (lo + hi) / 2, (hi - lo) / 2
 
 
-def test_cells(loop: LowRankLoop, ra: np.ndarray, rb: np.ndarray, lo: np.ndarray,
+def check_cells(loop: LowRankLoop, ra: np.ndarray, rb: np.ndarray, lo: np.ndarray,
                hi: np.ndarray, theta: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Test ``n`` cells; returns ``(ok, split, margin)``: proved flags, what to split
     (-1: the segment, ``i >= 0``: physical parameter ``i``) and the hull margin
@@ -133,7 +133,7 @@ def _sel(der, j):
 
 def _block(loop, j, nk, ra, rb, r0, Lh, s0, dc, rho, rho_seg, rho_z, q, der, lo, hi,
            theta):
-    """:func:`test_cells` on the cells ``j``, all with ``nk`` bordered modes."""
+    """:func:`check_cells` on the cells ``j``, all with ``nk`` bordered modes."""
     d = _sel(der, j)
     ra, rb, r0, Lh, s0 = ra[j], rb[j], r0[j], Lh[j], s0[j]
     dc, rho, rho_seg, rho_z, q = dc[j], rho[j], rho_seg[j], rho_z[j], q[j]

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._lowrank_cells import test_cells
+from ._lowrank_cells import check_cells
 from ._lowrank_model import LowRankLoop
 from ._nyquist import initial_grid, winding
 
@@ -176,7 +176,7 @@ def prove_lowrank(loop: LowRankLoop, floor: float, *, max_cpu: float = 60.0,
                         f"({proved} proved)", cells=proved, tested=tested,
                         remaining=_sample(ra, rb, lo, hi), **base)
         k = min(BATCH, ra.size)
-        ok, split, _ = test_cells(loop, ra[-k:], rb[-k:], lo[-k:], hi[-k:], theta)
+        ok, split, _ = check_cells(loop, ra[-k:], rb[-k:], lo[-k:], hi[-k:], theta)
         cra, crb, clo, chi = ra[-k:], rb[-k:], lo[-k:], hi[-k:]
         ra, rb, lo, hi = ra[:-k], rb[:-k], lo[:-k], hi[:-k]
         tested += k

@@ -46,7 +46,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ._affine_loop import AffineLoop
-from ._box_bound import BoxBound, box_bound
+from ._box_bound import BoxBound, box_bound, rounding_slack
 from ._box_groups import components, group_isolations
 from ._box_hybrid import HybridCover, default_max_radius, set_extent
 from ._box_taylor import taylor_bound
@@ -63,18 +63,6 @@ def required_angle(kind: str, order: float, zeta: float) -> float:
     (``zeta = 0``: the stability boundary)."""
     base = np.pi / 2 + np.arcsin(zeta)
     return base * order if kind == "ideal" else base
-
-
-def rounding_slack(K: int) -> float:
-    """Relative allowance for the floating-point evaluation of :func:`_set_min` with
-    ``K`` parameters: the direction ``e`` and each product ``Im(x e)`` carry at most
-    ``5 u |x|``; the sum of ``K`` linear terms ``(K + 6) u``, the ``K (K + 1) / 2``
-    quadratic terms of :meth:`~verification._box_bound.BoxBound.quad_min` ``(8 + K +
-    K (K - 1) / 2) u`` and the assembly ``3 u``, each relative to its part of the scale
-    ``|lambda| + |phi| w + rho + quad_size``: in all at most ``(K^2 / 2 + K + 20) u``
-    times the scale.  Doubled, and never below the ``1e-13`` used before (which it is
-    up to ``K = 22``)."""
-    return max(1e-13, 2.0 * (0.5 * K * K + K + 20) * np.finfo(float).eps / 2)
 
 
 def _set_min(b: BoxBound, rho, ang) -> np.ndarray:
