@@ -53,7 +53,8 @@ def equilibrate(B: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Power-of-two row and column scalings ``(rs, cs, rs B cs)`` (exact in floating
     point) that bring every row and column maximum of a stack of matrices near 1."""
     def pow2(x):
-        return np.exp2(-np.round(np.log2(np.where(x > 0, x, 1.0))))
+        _, e = np.frexp(np.where(x > 0, x, 1.0))          # x = m 2^e, m in [1/2, 1)
+        return np.ldexp(1.0, -e)
 
     rs = pow2(np.max(np.abs(B), axis=-1))
     B1 = B * rs[..., None]
