@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from collections.abc import Sequence
@@ -216,6 +217,21 @@ class _WithParents:
     def choices(self) -> dict:
         """The subparsers made so far, by name."""
         return self._sub.choices
+
+
+def run() -> None:
+    """The console entry point (``fsf-opt``, ``python -m fsf_opt``): ``sys.exit(main())``.
+
+    After Ctrl-C (status 130, nothing written) the process leaves at once with
+    ``os._exit``: the worker threads of a sweep may still be stopping their IPOPT solves,
+    and joining them at interpreter exit both delays the stop and, rarely, let a late
+    ``KeyboardInterrupt`` turn status 130 into death by SIGINT (seen once in CI)."""
+    code = main()
+    if code == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    sys.exit(code)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
