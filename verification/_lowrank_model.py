@@ -165,8 +165,10 @@ def _ratio_range(ell, k, q0, lo, hi, qs):
     return cands.min(axis=0) - ell - grow, cands.max(axis=0) - ell + grow
 
 
-def not_applicable(problem: Problem, unc: Uncertainty, floor: float) -> str | None:
-    """Why the low-rank frequency-domain box proof does not apply (``None``: it does)."""
+def not_applicable(problem: Problem, unc: Uncertainty, floor: float,
+                   data: dict | None = None) -> str | None:
+    """Why the low-rank frequency-domain box proof does not apply (``None``: it does);
+    ``data``: :func:`verification._nyquist_cert.modal_data` of ``problem`` if known."""
     s = problem.structure
     if s.is_viscoelastic:
         return "the structure is viscoelastic"
@@ -185,7 +187,7 @@ def not_applicable(problem: Problem, unc: Uncertainty, floor: float) -> str | No
         return str(exc)
     from ._nyquist_cert import modal_data
 
-    d = modal_data(problem)
+    d = data or modal_data(problem)
     if d["offdiag"] > DIAGONAL_RTOL:
         return f"Phi' C Phi is not diagonal (off-diagonal {d['offdiag']:.2g} relative)"
     if not np.all(d["k"] > 0):
@@ -210,34 +212,27 @@ def _zeta0(problem: Problem, unc: Uncertainty) -> float:
 
 def _split(A0: np.ndarray, unc: Uncertainty, scale: str, attr: str):
     """``(ell, k, support)`` of the diagonal low-rank part of ``A(q) = q_s A_s + L(q)``."""
-    names = [p.name for p in unc.parameters]
+    names = unc.names
     N = A0.shape[0]
     L0 = A0 - (getattr(unc.parameters[names.index(scale)], attr)
                if scale in names else 0.0 * A0)
-    parts = [getattr(p, attr) for p in unc.parameters if p.name != scale]
     tol = DIAGONAL_RTOL * max(float(np.max(np.abs(A0))), 1e-300)
-    if scale in names:
-        if np.max(np.abs(L0 - np.diag(np.diag(L0)))) > tol:
-            return_msg = f"{attr[1:]} minus its {scale} part is not diagonal"
-            raise ValueError(return_msg)
-        diag0 = np.diag(L0).copy()
-    else:
-        diag0 = np.zeros(N)
-    cols = []
-    for d in parts:
-        if d is None:
-            cols.append(np.zeros(N))
+
+    def offdiag(X):
+        return float(np.max(np.abs(X - np.diag(np.diag(X)))))
+
+    if scale in names and offdiag(L0) > tol:
+        raise ValueError(f"{attr[1:]} minus its {scale} part is not diagonal")
+    diag0 = np.diag(L0).copy() if scale in names else np.zeros(N)
+    allk = np.zeros((N, len(unc.parameters)))
+    for i, p in enumerate(unc.parameters):
+        d = getattr(p, attr)
+        if p.name == scale or d is None:
             continue
-        if np.max(np.abs(d - np.diag(np.diag(d)))) > tol:
+        if offdiag(d) > tol:
             raise ValueError(f"an uncertain {attr[1:]} term is not diagonal (a lumped spring "
                              "or mass)")
-        cols.append(np.diag(d).copy())
-    allk = np.zeros((N, len(unc.parameters)))
-    j = 0
-    for i, p in enumerate(unc.parameters):
-        if p.name != scale:
-            allk[:, i] = cols[j]
-            j += 1
+        allk[:, i] = np.diag(d)
     support = np.flatnonzero((np.abs(diag0) > tol) | np.any(np.abs(allk) > 0, axis=1))
     if support.size > MAX_SUPPORT:
         raise ValueError(f"the low-rank {attr[1:]} part has {support.size} DOFs "
@@ -245,26 +240,20 @@ def _split(A0: np.ndarray, unc: Uncertainty, scale: str, attr: str):
     return diag0[support], allk[support], support
 
 
-def lowrank_loop(problem: Problem, design: Design, unc: Uncertainty, kind: str
-                 ) -> LowRankLoop:
+def lowrank_loop(problem: Problem, design: Design, unc: Uncertainty, kind: str,
+                 data: dict | None = None) -> LowRankLoop:
     """The :class:`LowRankLoop` of one loop (``kind`` ``"ideal"`` or ``"realised"``) of
-    ``design`` over ``unc`` (call :func:`not_applicable` first)."""
-    from ._nyquist_cert import _group_by_order, modal_data, modal_loop
+    ``design`` over ``unc`` (call :func:`not_applicable` first; ``data`` as there)."""
+    from ._nyquist_cert import channel_rows, modal_data, modal_loop
 
     s = problem.structure
-    data = modal_data(problem)
+    data = data or modal_data(problem)
     phi = data["phi"]
     ellK, kK, JK = _split(s.K, unc, "EI", "dK")
     ellM, kM, JM = _split(s.M, unc, "rhoA", "dM")
-    idx = [s.dof_index(ch.dof) for ch in design.channels]
-    rows = phi[idx]
-    gain = np.asarray(design.gain, float)
-    alpha = np.array([float(ch.order) for ch in design.channels])
-    grouped = _group_by_order(rows, gain, alpha)
-    if grouped is not None:
-        rows, gain, alpha = grouped
+    rows, gain, _, _ = channel_rows(problem, design, phi)
     chan = modal_loop(problem, design, kind, n_states=0, data=data)
-    names = tuple(p.name for p in unc.parameters)
+    names = unc.names
     lo, hi = unc.box()
 
     def at(name):

@@ -110,20 +110,28 @@ def modal_loop(problem: Problem, design: Design, kind: str, n_states: int,
     s = problem.structure
     d = data or modal_data(problem)
     phi, k, c = d["phi"], d["k"], d["c"]
-    idx = [s.dof_index(ch.dof) for ch in design.channels]
     B = phi.T @ s.D
-    rows = phi[idx]                                   # channel k's mode-shape row
-    gain = np.asarray(design.gain, float)
-    alpha = np.array([float(ch.order) for ch in design.channels])
-    grouped = _group_by_order(rows, gain, alpha)
-    if grouped is not None:
-        rows, gain, alpha = grouped
+    rows, gain, alpha, grouped = channel_rows(problem, design, phi)
     W = (rows.T[:, :, None] * B[:, None, :]).reshape(k.size, -1)
     poles = -c / 2 + 1j * np.sqrt(k - c * c / 4)
     factors = () if kind == "ideal" else tuple(_factors(problem, a) for a in alpha)
     return ModalLoop(kind=kind, w=np.sqrt(k), c=c, poles=poles, weights=W, gain=gain,
                      alpha=alpha, factors=factors, n_states=n_states,
-                     info={"channels": len(design.channels), "grouped": grouped is not None})
+                     info={"channels": len(design.channels), "grouped": grouped})
+
+
+def channel_rows(problem: Problem, design: Design, phi: np.ndarray) -> tuple:
+    """``(rows, gain, alpha, grouped)``: the channels' mode-shape rows ``Phi[d_k, :]``,
+    ``G*`` and the orders, grouped by order when that gives fewer channels
+    (:func:`_group_by_order`)."""
+    s = problem.structure
+    rows = phi[[s.dof_index(ch.dof) for ch in design.channels]]
+    gain = np.asarray(design.gain, float)
+    alpha = np.array([float(ch.order) for ch in design.channels])
+    grouped = _group_by_order(rows, gain, alpha)
+    if grouped is not None:
+        rows, gain, alpha = grouped
+    return rows, gain, alpha, grouped is not None
 
 
 def _group_by_order(rows: np.ndarray, gain: np.ndarray, alpha: np.ndarray):

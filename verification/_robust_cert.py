@@ -127,11 +127,13 @@ def lowrank_verdict(problem: Problem, design: Design, unc: Uncertainty, loop: Af
     asks for the proof at damping 0: marginal, stable but below the floor)."""
     from ._lowrank_model import lowrank_loop, not_applicable
     from ._lowrank_proof import prove_lowrank
+    from ._nyquist_cert import modal_data
 
-    if not_applicable(problem, unc, floor) is not None:
-        return None
     t0 = time.process_time()
-    lr = lowrank_loop(problem, design, unc, loop.kind)
+    data = modal_data(problem)
+    if not_applicable(problem, unc, floor, data) is not None:
+        return None
+    lr = lowrank_loop(problem, design, unc, loop.kind, data)
     left = lambda: max(1.0, max_cpu - (time.process_time() - t0))  # noqa: E731
     method = "frequency-domain low-rank box proof (scaled time)"
     res = prove_lowrank(lr, floor, max_cpu=left(), progress=progress)
