@@ -3,7 +3,9 @@
 Every error that fsf-opt raises on purpose derives from :class:`FsfError`, and
 also from the builtin that describes it (``ValueError`` for bad input,
 ``RuntimeError`` for solver failures), so callers may catch either.  The CLI
-catches :class:`FsfError`, prints its one-line message and returns status 2.
+catches :class:`FsfError` and prints its one-line message; the exit status is 2
+for bad input (:class:`InputError`, :class:`ProblemFileError`) and 1 for a solver
+failure (:class:`SolverError`, :class:`NotStabilisableError`).
 """
 
 from __future__ import annotations
