@@ -108,6 +108,8 @@ def test_every_command_line_parses(page, capsys):
                 ok = exc.code == 0 and ("--help" in argv or "--version" in argv)
                 err = capsys.readouterr().err.strip().splitlines()[-1:]
                 assert ok, f"{page.name}: `fsf-opt {' '.join(argv)}` is rejected: {err}"
+            except Exception as exc:  # noqa: BLE001 -- a parser that raises instead of exiting
+                pytest.fail(f"{page.name}: `fsf-opt {' '.join(argv)}` is rejected: {exc}")
 
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
@@ -132,15 +134,16 @@ def test_cli_reference_has_a_section_per_command():
 
 
 def test_cli_reference_documents_every_option():
-    _, subs = _subparsers()
+    # an option every command takes (`--quiet`) may be documented once, in "Common behaviour"
+    top, subs = _subparsers()
     docs = _cli_sections()
-    missing = {name: sorted(_option_strings(p) - {"--help"} - options(docs[name]))
+    shared = set.intersection(*(_option_strings(p) for p in subs.values())) - {"--help"}
+    missing = {name: sorted(_option_strings(p) - {"--help"} - shared - options(docs[name]))
                for name, p in subs.items()}
     assert not any(missing.values()), f"options missing from docs/cli.md: {missing}"
-    top, _ = _subparsers()
-    common = sections(CLI.read_text())["Common behaviour"]
-    assert _option_strings(top) - {"--help"} <= options(common)
-    assert "--debug" in options(common)
+    common = options(sections(CLI.read_text())["Common behaviour"])
+    assert (_option_strings(top) | shared) - {"--help"} <= common
+    assert {"--quiet", "--debug", "--version"} <= common
 
 
 def test_cli_sections_name_only_their_own_options():
