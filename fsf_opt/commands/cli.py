@@ -2,16 +2,20 @@
 
 ``main(argv) -> int``: one subparser per command, each handler returns the exit
 status.  Exit 0 on success, 1 when ``certify`` does not certify (or
-``reproduce`` finds a mismatch), 2 on bad input with a one-line message.
+``reproduce`` finds a mismatch) and on an internal failure, 2 on bad input with a
+one-line message (argument errors included), 130 after SIGINT (Ctrl-C) and 143 after
+SIGTERM.
+
+Building the parser imports nothing heavy (no numpy, SciPy, CasADi, CVXPY, Dask or
+Matplotlib): each command imports what it needs, so ``--help``, ``--version`` and
+``problems`` answer at once and a bad argument is reported before any import.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
 import sys
-import time
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -19,13 +23,11 @@ from fsf_opt._errors import FsfError, InputError
 
 
 def _cmd_problems(args: argparse.Namespace) -> int:
-    from fsf_opt.model.problem import load_problem
-    from problems import shipped_problems
+    from problems import problem_title, shipped_problems
 
     for name, path in shipped_problems().items():
-        title = name
-        try:
-            title = load_problem(str(path)).title
+        try:  # the title only: listing the problems builds no model
+            title = problem_title(path)
         except FsfError as exc:  # a broken shipped file is reported, not hidden
             title = f"(cannot be read: {exc})"
         print(f"{name:<24} {title}")
@@ -33,6 +35,9 @@ def _cmd_problems(args: argparse.Namespace) -> int:
 
 
 def _cmd_reproduce(args: argparse.Namespace) -> int:
+    import json
+    import time
+
     from fsf_opt.thesis.reproduce import format_table, reproduce
 
     t0 = time.perf_counter()
@@ -87,17 +92,34 @@ def _cmd_bench(args: argparse.Namespace) -> int:
     return run_bench(args)
 
 
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose errors are one line (the usage only with ``--help``)."""
+
+    def error(self, message: str):
+        """Print ``PROG: error: MESSAGE (see PROG --help)`` and exit with status 2."""
+        text = " ".join(message.split())
+        head, sep, tail = text.partition(": expected one argument")
+        if sep and head.startswith("argument --") and not tail:  # e.g. --band -1,100
+            option = head.removeprefix("argument ").split("/")[0]
+            text += f"; a value that begins with '-' is written {option}=VALUE"
+        self.exit(2, f"{self.prog}: error: {text} (see {self.prog} --help)\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for the README and tests)."""
-    p = argparse.ArgumentParser(prog="fsf-opt", description="Design and verify fractional-order "
-                                "state feedback for flexible and viscoelastic structures.")
+    p = _Parser(prog="fsf-opt", description="Design and verify fractional-order "
+                "state feedback for flexible and viscoelastic structures.")
     from fsf_opt import __version__
 
     p.add_argument("--version", action="version", version=f"fsf-opt {__version__}")
+    p.add_argument("--debug", action="store_true",
+                   help="print the full traceback of an error (also after the command)")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
-    quiet = argparse.ArgumentParser(add_help=False)
-    quiet.add_argument("--quiet", action="store_true", help="no progress output on stderr")
-    sub = _WithParents(sub, [quiet])
+    common = argparse.ArgumentParser(add_help=False)
+    common.add_argument("--quiet", action="store_true", help="no progress output on stderr")
+    common.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                        help="print the full traceback of an error")
+    sub = _WithParents(sub, [common])
     sp = sub.add_parser("problems", help="list the shipped problems")
     sp.set_defaults(func=_cmd_problems)
     sp = sub.add_parser("reproduce", help="every thesis quantity beside the computed value")
@@ -109,7 +131,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_design(sub)
     _add_certify(sub)
     _add_bench(sub)
-    # issue 12: `implement` and `certify --loop sampled --rate HZ` (fsf_opt.commands.implement)
+    # `implement` and `certify --loop sampled --rate HZ` (fsf_opt.commands.implement)
     from fsf_opt.commands.implement import add_arguments as _add_implement
 
     _add_implement(sub)
@@ -222,54 +244,96 @@ class _WithParents:
 def run() -> None:
     """The console entry point (``fsf-opt``, ``python -m fsf_opt``): ``sys.exit(main())``.
 
-    After Ctrl-C (status 130, nothing written) the process leaves at once with
-    ``os._exit``: the worker threads of a sweep may still be stopping their IPOPT solves,
-    and joining them at interpreter exit both delays the stop and, rarely, let a late
-    ``KeyboardInterrupt`` turn status 130 into death by SIGINT (seen once in CI)."""
+    Until a command starts, SIGINT and SIGTERM end the process at once (nothing can have
+    been written; :func:`fsf_opt._interrupt.exit_at_once`); stdout and stderr print any
+    character, escaped where their encoding lacks it (an ASCII-only terminal and a path
+    with an umlaut).  After a stop by a signal (status 130 or 143, nothing written) the
+    process leaves at once with ``os._exit``: the worker threads of a sweep may still be
+    stopping their IPOPT solves, and joining them at interpreter exit both delays the stop
+    and, rarely, let a late ``KeyboardInterrupt`` turn status 130 into death by SIGINT."""
+    from fsf_opt._interrupt import exit_at_once, ignore_stops
+
+    exit_at_once()
+    for stream in (sys.stdout, sys.stderr):
+        if hasattr(stream, "reconfigure"):
+            stream.reconfigure(errors="backslashreplace")
     code = main()
-    if code == 130:
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(130)
+    ignore_stops()  # the result is out: a late signal must not turn it into a stop
+    if code in (130, 143):
+        for stream in (sys.stdout, sys.stderr):
+            stream.flush()
+        os._exit(code)
     sys.exit(code)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI; return the exit status."""
+    from fsf_opt._interrupt import stop_handlers, stop_status
+
+    try:
+        with stop_handlers():
+            return _parse_and_run(argv)
+    except KeyboardInterrupt as exc:  # the first signal: stop at once, earlier results untouched
+        status, message = stop_status(exc)
+        print(message, file=sys.stderr)
+        return status
+
+
+def _parse_and_run(argv: Sequence[str] | None) -> int:
     parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args, extra = parser.parse_known_args(argv)
+        if extra:  # reported by the command's parser, which knows its options
+            sub = next(a for a in parser._actions if a.dest == "command")
+            (sub.choices.get(args.command) or parser).error(
+                f"unrecognized arguments: {' '.join(extra)}")
     except SystemExit as exc:  # argparse: 0 for --help, 2 for usage errors
         return int(exc.code or 0)
     if not getattr(args, "func", None):
         parser.print_help()
         return 0
-    from fsf_opt._interrupt import sigint_handler
-
-    try:
-        with sigint_handler():
-            return _run(args)
-    except KeyboardInterrupt:  # the first SIGINT: stop at once, earlier results untouched
-        print("fsf-opt: interrupted; nothing was written", file=sys.stderr)
-        return 130
+    return _run(args)
 
 
 def _run(args: argparse.Namespace) -> int:
+    from fsf_opt._interrupt import raise_if_requested
+
     try:
+        if args.func is _cmd_problems:  # a few TOML titles: no numerics
+            return int(args.func(args))
+        # numpy's and SciPy's BLAS loaded first: threadpoolctl limits the loaded libraries
+        import numpy  # noqa: F401
+        import scipy.linalg  # noqa: F401
+
         from fsf_opt.optimise.selection import blas_threads
 
         # single-threaded BLAS: 5-20x faster on the 10-400-state matrices fsf-opt solves,
         # and it leaves the cores to Dask (fsf_opt.optimise.selection.blas_threads)
         with blas_threads(1):
             return int(args.func(args))
-    except FsfError as exc:
+    except BrokenPipeError:  # output piped into `head`
+        return 0
+    except Exception as exc:
+        raise_if_requested()  # whatever a signal provoked (a solver's RuntimeError) is a stop
+        if getattr(args, "debug", False):
+            import traceback
+
+            traceback.print_exception(exc, file=sys.stderr)
+        if isinstance(exc, FsfError | OSError):
+            return _known_error(exc)
+        from fsf_opt.commands._failure import report
+
+        return report(exc, args)
+
+
+def _known_error(exc: BaseException) -> int:
+    """The one line and status of a deliberate error or of an unforeseen ``OSError``."""
+    if isinstance(exc, FsfError):
         msg = " ".join(str(exc).split())
         print(f"fsf-opt: error: {msg}", file=sys.stderr)
         # bad input (or a malformed file) is status 2; a solver failure is status 1
         return 2 if isinstance(exc, InputError) or not isinstance(exc, RuntimeError) else 1
-    except BrokenPipeError:  # output piped into `head`
-        return 0
-    except OSError as exc:  # a file the checks could not foresee (races, full disk)
-        where = f"{exc.filename}: " if exc.filename else ""
-        print(f"fsf-opt: error: {where}{exc.strerror or exc}", file=sys.stderr)
-        return 2
+    # a file the checks could not foresee (races, full disk)
+    where = f"{exc.filename}: " if getattr(exc, "filename", None) else ""
+    print(f"fsf-opt: error: {where}{getattr(exc, 'strerror', None) or exc}", file=sys.stderr)
+    return 2

@@ -21,9 +21,11 @@ import tempfile
 import time
 from pathlib import Path
 
-from fsf_opt.realised.discrete import METHODS
-
 __all__ = ["add_arguments", "run_implement"]
+
+#: The discretisations (:data:`fsf_opt.realised.discrete.METHODS`, repeated here so that
+#: building the parser does not import SciPy's signal module).
+METHODS = ("tustin", "zoh", "foh", "backward", "gl")
 
 
 def _sampled_flags(sp: argparse.ArgumentParser, method_flag: str) -> None:

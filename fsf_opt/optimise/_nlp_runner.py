@@ -60,7 +60,8 @@ class IpoptRunner:
             if mu > 0:  # a barrier subproblem needs no more accuracy than its own bias
                 opts["tol"] = max(float(opts["tol"]), mu)
                 opts["acceptable_tol"] = max(float(opts["acceptable_tol"]), 10 * mu)
-            solver, keep = build_solver(problem, opts, on_iteration)
+            with inside_solver():  # CasADi turns a SIGINT while it builds into RuntimeError
+                solver, keep = build_solver(problem, opts, on_iteration)
             for attempt in range(self.max_restarts + 1):
                 with inside_solver():  # a SIGINT stops IPOPT, then raises here
                     sol = solver(x0=z, **bounds)
