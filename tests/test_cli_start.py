@@ -21,7 +21,7 @@ from pathlib import Path
 import pytest
 
 import fsf_opt.commands.cli as cli
-from fsf_opt.commands.cli import build_parser, main
+from fsf_opt.commands.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]
 #: Libraries that only a command's own work may import.
