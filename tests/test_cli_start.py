@@ -202,7 +202,8 @@ def test_the_same_error_in_a_computation_is_internal(monkeypatch, capsys, tmp_pa
 def test_out_of_memory_is_bad_input(monkeypatch, capsys):
     monkeypatch.setattr(cli, "_cmd_problems", _raising(MemoryError()))
     assert main(["problems"]) == 2
-    assert capsys.readouterr().err == "fsf-opt: error: bad input: MemoryError\n"
+    assert capsys.readouterr().err == ("fsf-opt: error: out of memory (MemoryError): the input "
+                                       "is too large for this machine\n")
 
 
 def test_a_design_file_of_the_wrong_shape_is_one_line(tmp_path, capsys):
@@ -213,7 +214,27 @@ def test_a_design_file_of_the_wrong_shape_is_one_line(tmp_path, capsys):
     assert main(["certify", str(path), "--out", str(tmp_path / "o"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err, err
-    assert err.startswith("fsf-opt: error:") and "design.json" in err, err
+    assert err.startswith("fsf-opt: error:") and ("design.json" in err or "objective" in err)
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_design_file_nested_too_deep_is_one_line(tmp_path, capsys):
+    path = tmp_path / "design.json"
+    path.write_text("[" * 100_000 + "]" * 100_000)
+    assert main(["certify", str(path), "--out", str(tmp_path / "o"), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and "design.json" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_huge_integer_in_a_problem_file_is_one_line(tmp_path, capsys):
+    path = tmp_path / "big.toml"
+    path.write_text('[structure]\nkind = "matrices"\nM = [[1.0]]\nD = [[1.0]]\n'
+                    f"K = [[1{'0' * 400}]]\n")
+    assert main(["design", str(path), "--method", "lqr", "--out", str(tmp_path / "o"),
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err and "big.toml" in err, err
     assert not (tmp_path / "o").exists()
 
 

@@ -2,8 +2,9 @@
 
 :func:`report` prints one line for an exception that reached the CLI and returns the
 exit status: ``2`` when it was raised while reading the user's input (a problem or
-matrix file, a design file), ``1`` for an internal failure, with a hint to rerun with
-``--debug`` (with which the CLI prints the full traceback first) and report it.
+matrix file, a design file) or when memory ran out, ``1`` for an internal failure, with a
+hint to rerun with ``--debug`` (with which the CLI prints the full traceback first) and
+report it.
 """
 
 from __future__ import annotations
@@ -35,10 +36,12 @@ def report(exc: BaseException, args: argparse.Namespace | None) -> int:
     1: internal failure); ``args`` are the parsed arguments (naming the input files)."""
     what = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
     kind = _reader(exc.__traceback__)
-    if isinstance(exc, MemoryError) or (isinstance(exc, _BAD_INPUT) and kind):
+    if isinstance(exc, _BAD_INPUT) and kind:
         where = _input_file(args, kind)
-        head = f"cannot read {where!r}" if where else "bad input"
-        _print(f"{head}: {what}")
+        _print(f"cannot read {where!r}: {what}" if where else f"bad input: {what}")
+        return 2
+    if isinstance(exc, MemoryError):  # a model or an input too large for this machine
+        _print(f"out of memory ({what}): the input is too large for this machine")
         return 2
     _print(f"{what} (internal error; rerun with --debug for the traceback and report it)")
     return 1
