@@ -1,4 +1,5 @@
-"""SIGINT and SIGTERM at any moment: one line, exit 130 / 143, no traceback, nothing written.
+"""SIGINT and SIGTERM at any moment: one line, exit 130 / 143, no traceback, nothing written
+(an earlier result in the output folder stays as it was).
 
 The subprocess runs under ``python -X importtime``, whose log on stderr says how far it
 got (a module is logged when its import finishes), so every signal is sent at a known
@@ -21,6 +22,8 @@ ROOT = Path(__file__).resolve().parents[1]
 STOPS = {signal.SIGINT: (130, "fsf-opt: interrupted; nothing was written"),
          signal.SIGTERM: (143, "fsf-opt: terminated; nothing was written")}
 
+OLD = '{"earlier": "result"}\n'
+
 pytestmark = pytest.mark.skipif(sys.platform == "win32", reason="POSIX signals")
 
 
@@ -35,6 +38,8 @@ def _stop_after(marker: str, sig: signal.Signals, tmp_path: Path, *argv: str) ->
     are not the import log."""
     env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
     out = tmp_path / "out"
+    out.mkdir()
+    (out / "design.json").write_text(OLD)
     proc = subprocess.Popen([sys.executable, "-X", "importtime", "-m", "fsf_opt", "design",
                              "two_dof", "--out", str(out), *argv], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -52,8 +57,9 @@ def _stop_after(marker: str, sig: signal.Signals, tmp_path: Path, *argv: str) ->
     log = "".join(lines)[-2000:]
     assert seen, log
     assert proc.returncode == STOPS[sig][0], log + rest
-    assert not out.exists(), list(out.iterdir())
-    assert not [p for p in tmp_path.rglob("*") if p.name.startswith(".")]  # no temp files
+    # the earlier result untouched, and no temporary file left beside it
+    assert [p.name for p in out.iterdir()] == ["design.json"]
+    assert (out / "design.json").read_text() == OLD
     return [ln for ln in (*lines, *rest.splitlines(keepends=True))
             if not ln.startswith("import time:")]
 
