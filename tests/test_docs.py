@@ -48,9 +48,6 @@ DOC = ROOT / "docs"
 CLI, API, TRUST, PROBLEM_FILES = (DOC / "cli.md", DOC / "api.md", DOC / "trust.md",
                                   DOC / "problem-files.md")
 PAGES = [README, ROOT / "CHANGELOG.md", *DOCS]
-#: Options documented before the command line that adds them is merged (the global
-#: ``--debug``); remove a name once ``build_parser()`` has it.
-PENDING = {"--debug"}
 
 
 def _subparsers() -> tuple[argparse.ArgumentParser, dict[str, argparse.ArgumentParser]]:
@@ -114,7 +111,7 @@ def test_every_command_line_parses(page, capsys):
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
 def test_every_option_named_exists(page):
-    unknown = options(page.read_text()) - _all_options() - PENDING
+    unknown = options(page.read_text()) - _all_options()
     assert not unknown, f"{page.name} names options that no command has: {sorted(unknown)}"
 
 
@@ -154,7 +151,7 @@ def test_cli_sections_name_only_their_own_options():
     for name, body in _cli_sections().items():
         named = options(re.sub(other, "", prose(body)))
         named |= options("\n".join(b for info, b in blocks(body) if info == "text"))
-        foreign = named - _option_strings(subs[name]) - _option_strings(top) - PENDING
+        foreign = named - _option_strings(subs[name]) - _option_strings(top)
         assert not foreign, f"section `fsf-opt {name}` of docs/cli.md names {sorted(foreign)}"
 
 
