@@ -10,7 +10,7 @@ transform, NLP) and what ``verification`` certifies.  Its JSON form,
 
 from __future__ import annotations
 
-import json
+import math
 from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from pathlib import Path
@@ -19,11 +19,13 @@ from typing import Any
 import numpy as np
 
 from fsf_opt._errors import InputError, ProblemFileError
-from fsf_opt._io import to_jsonable, write_json
+from fsf_opt._io import read_json_file, to_jsonable, write_json
 from fsf_opt._validate import as_matrix
 from fsf_opt.fractional.expanded import Channel, channels_from, expand
 from fsf_opt.model.orders import format_order, parse_order
 from fsf_opt.model.problem import Problem
+from fsf_opt.model.problem_sections import MAX_SECTIONS
+from fsf_opt.model.rolloff import parse_rolloff
 
 METHODS = ("lqr", "reduced", "transform", "nlp", "nlp-robust", "user")
 #: Largest accepted gain entry in a design file: beyond it the closed-loop matrices
@@ -109,11 +111,18 @@ class Design:
         for key in ("problem", "method", "channels", "gain"):
             if key not in data:
                 raise ProblemFileError(f"design is missing the field `{key}`")
+        for key in ("problem", "method"):
+            if not isinstance(data[key], str):
+                raise ProblemFileError(f"`{key}` must be a string; got {_kind(data[key])}")
         if not isinstance(data["channels"], list):
             raise ProblemFileError("`channels` must be a list of {\"dof\", \"order\"} objects")
+        for i, c in enumerate(data["channels"]):
+            if isinstance(c, dict) and not isinstance(c.get("dof"), str):
+                raise ProblemFileError(f"`channels[{i}].dof` must be a DOF label (a string); "
+                                       f"got {_kind(c.get('dof'))}")
         try:
             gain = np.array(data["gain"], dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ProblemFileError("`gain` must be a matrix of numbers (actuators x channels)") \
                 from None
         if gain.ndim == 1:
@@ -125,28 +134,80 @@ class Design:
         if base == 0:
             raise ProblemFileError("`base_order` must be 1/n with n >= 1; got 0")
         _check_on_grid(channels_from(data["channels"]), base, "`base_order`")
-        return cls(problem=str(data["problem"]), method=str(data["method"]),
+        sections = {key: _table(data.get(key), key) for key in ("objective", "solver", "info")}
+        _check_realisation(sections["objective"])
+        return cls(problem=data["problem"], method=data["method"],
                    channels=channels_from(data["channels"]), gain=gain,
-                   base_order=data.get("base_order", "1/2"),
-                   objective=dict(data.get("objective") or {}),
-                   solver=dict(data.get("solver") or {}), info=dict(data.get("info") or {}))
+                   base_order=data.get("base_order", "1/2"), **sections)
 
     @classmethod
     def read(cls, path: str | Path) -> Design:
-        """Read ``design.json`` (``ProblemFileError`` if missing or malformed)."""
-        p = Path(path)
-        if p.is_dir():
-            p = p / "design.json"
+        """Read ``design.json`` (or ``path/design.json`` for a directory) with the limits
+        of :func:`fsf_opt._io.read_json_file`.
+
+        Raises
+        ------
+        ProblemFileError
+            Missing, unreadable, not a regular file, too large or too deep, malformed, or
+            a bad field; the one-line message starts with the file's path.
+        """
+        p = design_path(path)
+        data = read_json_file(p, "design file")
         try:
-            data = json.loads(p.read_text(encoding="utf-8-sig"))
-        except FileNotFoundError:
-            raise ProblemFileError(f"design file {str(p)!r} does not exist") from None
-        except OSError as exc:
-            raise ProblemFileError(f"cannot read design file {str(p)!r}: "
-                                   f"{exc.strerror or exc}") from None
-        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-            raise ProblemFileError(f"{p.name}: malformed JSON ({exc})") from None
-        return cls.from_dict(data)
+            return cls.from_dict(data)
+        except InputError as exc:
+            raise type(exc)(f"{p}: {exc}") from None
+
+
+def design_path(path: str | Path) -> Path:
+    """The design file named by ``path``: ``path`` itself, or ``path/design.json`` when
+    ``path`` is a directory."""
+    p = Path(path)
+    return p / "design.json" if p.is_dir() else p
+
+
+def _kind(value: Any) -> str:
+    """How a bad JSON value is described in a message: its text when short, else its
+    type."""
+    if isinstance(value, dict | list) and len(value) > 8:
+        return f"a JSON {'object' if isinstance(value, dict) else 'array'} of {len(value)} items"
+    if value is None:
+        return "null"
+    try:
+        text = repr(value)
+    except ValueError:  # an int too long to print
+        return "a number"
+    return text if len(text) <= 60 else f"{text[:57]}..."
+
+
+def _table(value: Any, key: str) -> dict:
+    """A design section that must be a JSON object (``null`` or absent: empty)."""
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ProblemFileError(f"`{key}` must be a JSON object {{...}}; got {_kind(value)}")
+    return dict(value)
+
+
+def _check_realisation(objective: dict) -> None:
+    """The realisation recorded in ``objective``: ``band`` ``[low, high]`` rad/s with
+    ``0 < low < high`` finite, ``sections`` an integer in ``[1, MAX_SECTIONS]``, ``rolloff``
+    a roll-off (:func:`fsf_opt.model.rolloff.parse_rolloff`)."""
+    band = objective.get("band")
+    if band is not None:
+        ok = isinstance(band, list) and len(band) == 2 and all(
+            isinstance(b, int | float) and not isinstance(b, bool) for b in band)
+        if not (ok and math.isfinite(band[0]) and math.isfinite(band[1])
+                and 0 < band[0] < band[1]):
+            raise ProblemFileError("`objective.band` must be [low, high] rad/s with "
+                                   f"0 < low < high (finite numbers); got {_kind(band)}")
+    sections = objective.get("sections")
+    if sections is not None and (isinstance(sections, bool) or not isinstance(sections, int)
+                                 or not 1 <= sections <= MAX_SECTIONS):
+        raise ProblemFileError(f"`objective.sections` must be an integer in "
+                               f"[1, {MAX_SECTIONS}]; got {_kind(sections)}")
+    if "rolloff" in objective:
+        parse_rolloff(objective["rolloff"], "objective.rolloff")
 
 
 def _check_on_grid(channels, base: Fraction, what: str, tail: str = "") -> None:

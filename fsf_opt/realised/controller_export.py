@@ -17,25 +17,78 @@ doubles equal the Python ones) and a reference implementation with a static stat
 which evaluates, per channel, ``ych = C_i x_i + D_i y_i`` and the state update, then
 ``u = -G* ych``.  Include it in exactly one C file.  Both files are written
 atomically.
+
+The header is data-safe: nothing read from a file reaches it as code.  Numbers are
+printed from finite Python floats (:func:`c_double`, ``repr``: the shortest text that
+reads back as the same double) and sizes from non-negative ints (:func:`c_int`), C names
+are checked identifiers, and free text (the problem name and method in the title
+comment) keeps only the characters ``[A-Za-z0-9 _.,:;+=()-]``, every other one becoming
+``_`` (:func:`comment_text`), so no ``*/``, newline, backslash or ``??`` trigraph can
+occur in it.  ``controller.json`` holds the exact names (JSON-escaped).
 """
 
 from __future__ import annotations
 
+import math
+import re
 from pathlib import Path
 
 import numpy as np
 
+from fsf_opt._errors import InputError
 from fsf_opt._io import json_bytes, write_artefacts
 from fsf_opt.model.orders import format_order
-from fsf_opt.realised.discrete import DiscreteController, band_warning
+from fsf_opt.realised.discrete import METHODS, DiscreteController, band_warning
 
-__all__ = ["c_header", "controller_dict", "controller_files", "write_controller"]
+__all__ = ["c_double", "c_header", "c_int", "comment_text", "controller_dict",
+           "controller_files", "write_controller"]
 
 FORMAT = "fsf-opt controller 1"
+#: Longest free text written into a comment of the header (characters).
+MAX_COMMENT_CHARS = 120
+
+_UNSAFE = re.compile(r"[^A-Za-z0-9 _.,:;+=()-]")
+_C_DOUBLE = re.compile(r"-?[0-9]+(\.[0-9]*)?(e[+-]?[0-9]+)?")
+_C_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
 
 
-def _num(x: float) -> str:
-    return f"{float(x):.17g}"
+def comment_text(text: object) -> str:
+    """``text`` fit for a C comment: every character outside ``[A-Za-z0-9 _.,:;+=()-]``
+    becomes ``_``, and at most :data:`MAX_COMMENT_CHARS` are kept."""
+    safe = _UNSAFE.sub("_", str(text))
+    return safe if len(safe) <= MAX_COMMENT_CHARS else safe[:MAX_COMMENT_CHARS - 3] + "..."
+
+
+def c_double(x: object) -> str:
+    """A finite number as a C double literal that reads back as the same double.
+
+    Raises
+    ------
+    InputError
+        If ``x`` is not finite (the controller would not compile or would run NaN).
+    """
+    v = float(x)  # type: ignore[arg-type]
+    if not math.isfinite(v):
+        raise InputError(f"a controller coefficient is {v}; the discrete controller is not "
+                         "finite (check `--rate` and the design's gain)")
+    text = repr(v)
+    if not _C_DOUBLE.fullmatch(text):  # repr of a finite float always matches
+        raise InputError(f"cannot write the number {text!r} as a C double")
+    return text
+
+
+def c_int(n: object) -> str:
+    """A non-negative integer (a size or an index) as C text."""
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 0:
+        raise InputError(f"a size in the C header must be a non-negative integer; got {n!r}")
+    return str(int(n))
+
+
+def _name(name: str) -> str:
+    if not _C_NAME.fullmatch(name):
+        raise InputError(f"{name!r} is not a C identifier")
+    return name
+
 
 
 def controller_dict(ctrl: DiscreteController, *, problem, design, delay: bool = False) -> dict:
@@ -77,17 +130,17 @@ def controller_dict(ctrl: DiscreteController, *, problem, design, delay: bool = 
 def _array(name: str, values: np.ndarray) -> str:
     flat = np.asarray(values, dtype=np.float64).ravel()
     if flat.size == 0:
-        return f"static const double {name}[1] = {{0.0}};"
-    body = ",\n    ".join(", ".join(_num(v) for v in flat[i:i + 4])
+        return f"static const double {_name(name)}[1] = {{0.0}};"
+    body = ",\n    ".join(", ".join(c_double(v) for v in flat[i:i + 4])
                           for i in range(0, flat.size, 4))
-    return f"static const double {name}[{flat.size}] = {{\n    {body}\n}};"
+    return f"static const double {_name(name)}[{c_int(flat.size)}] = {{\n    {body}\n}};"
 
 
-def _channel_code(i: int, c, offset: int) -> list[str]:
+def _channel_code(index: int, c, start: int) -> list[str]:
     """C statements of one channel: ``ych[i]`` and the update of its states."""
-    n = c.n_states
+    i, n, offset = c_int(index), c_int(c.n_states), c_int(start)
     if c.kind == "gain":
-        return [f"    ych[{i}] = {_num(c.D[0, 0])} * y[{i}];  /* pass-through */"]
+        return [f"    ych[{i}] = {c_double(c.D[0, 0])} * y[{i}];  /* pass-through */"]
     x = f"fsf_x + {offset}"
     if c.kind == "fir":
         return [f"    {{   /* channel {i}: Grunwald-Letnikov FIR, {n} past samples */",
@@ -114,23 +167,28 @@ def _channel_code(i: int, c, offset: int) -> list[str]:
 
 
 def c_header(ctrl: DiscreteController, *, title: str = "") -> str:
-    """The text of ``controller.h`` (module docstring)."""
-    p, m, n = len(ctrl.channels), ctrl.gain.shape[0], ctrl.n_states
-    head = [f"/* {title or 'fsf-opt discrete controller'}", " * Generated by fsf-opt implement.",
-            f" * Rate {ctrl.rate:.17g} Hz, method {ctrl.method}"
-            + (f", memory {ctrl.memory} samples" if ctrl.memory else "") + ".",
+    """The text of ``controller.h`` (module docstring); ``title`` passes
+    :func:`comment_text`."""
+    if ctrl.method not in METHODS:
+        raise InputError(f"`--method` must be one of {', '.join(METHODS)}; got "
+                         f"{ctrl.method!r}")
+    p, m, n = (c_int(v) for v in (len(ctrl.channels), ctrl.gain.shape[0], ctrl.n_states))
+    head = [f"/* {comment_text(title or 'fsf-opt discrete controller')}",
+            " * Generated by fsf-opt implement.",
+            f" * Rate {c_double(ctrl.rate)} Hz, method {ctrl.method}"
+            + (f", memory {c_int(ctrl.memory)} samples" if ctrl.memory else "") + ".",
             " * y[i]: measured signal of channel i (see controller.json \"inputs\");",
             " * u[j]: actuator command, u = -G* ych.  Include in exactly one C file. */",
             "#ifndef FSF_CONTROLLER_H", "#define FSF_CONTROLLER_H", "",
             f"#define FSF_N_INPUTS {p}", f"#define FSF_N_OUTPUTS {m}",
-            f"#define FSF_N_STATES {n}", f"#define FSF_RATE_HZ {_num(ctrl.rate)}", ""]
+            f"#define FSF_N_STATES {n}", f"#define FSF_RATE_HZ {c_double(ctrl.rate)}", ""]
     body, code, offset = [], [], 0
     for i, c in enumerate(ctrl.channels):
-        if c.kind == "ss":
+        if c.kind == "ss":  # the C names below are built from int indices only
             body += [_array(f"fsf_A_{i}", c.A), _array(f"fsf_B_{i}", c.B),
                      _array(f"fsf_C_{i}", c.C), f"static const double fsf_D_{i} = "
-                     f"{_num(c.D[0, 0])};",
-                     f"/* channel {i} as {c.sos.shape[0]} second-order sections "
+                     f"{c_double(c.D[0, 0])};",
+                     f"/* channel {i} as {c_int(c.sos.shape[0])} second-order sections "
                      "[b0 b1 b2 1 a1 a2] (alternative form, same filter) */",
                      _array(f"fsf_sos_{i}", c.sos)]
         elif c.kind == "fir":
@@ -138,9 +196,10 @@ def c_header(ctrl: DiscreteController, *, title: str = "") -> str:
         code += _channel_code(i, c, offset)
         offset += c.n_states
     body.append(_array("fsf_G", ctrl.gain))
-    body.append(f"static double fsf_x[{max(n, 1)}];")
+    size = c_int(max(ctrl.n_states, 1))
+    body.append(f"static double fsf_x[{size}];")
     step = ["", "void fsf_controller_reset(void)", "{",
-            f"    for (int i = 0; i < {max(n, 1)}; ++i) fsf_x[i] = 0.0;", "}", "",
+            f"    for (int i = 0; i < {size}; ++i) fsf_x[i] = 0.0;", "}", "",
             "void fsf_controller_step(const double *y, double *u)", "{",
             f"    double ych[{p}];", *code,
             f"    for (int j = 0; j < {m}; ++j) {{", "        double acc = 0.0;",
