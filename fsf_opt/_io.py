@@ -94,15 +94,19 @@ def _read_limited(path: Path, what: str) -> bytes:
         raise ProblemFileError(f"{name} does not exist") from None
     except OSError as exc:
         raise ProblemFileError(f"{name} cannot be read: {_os_reason(exc)}") from None
-    with os.fdopen(fd, "rb") as fh:
+    try:
         info = os.fstat(fd)
         if stat.S_ISDIR(info.st_mode):
             raise ProblemFileError(f"{name} is a directory; give the path of a JSON file")
         if not stat.S_ISREG(info.st_mode):
             raise ProblemFileError(f"{name} is not a regular file (a FIFO, device or "
                                    "socket); give the path of a JSON file")
-        limit = f"{name} has more than {MAX_JSON_BYTES} bytes ({MAX_JSON_BYTES >> 20} MiB), " \
-                "the largest JSON file read"
+    except BaseException:
+        os.close(fd)
+        raise
+    limit = f"{name} has more than {MAX_JSON_BYTES} bytes ({MAX_JSON_BYTES >> 20} MiB), " \
+            "the largest JSON file read"
+    with os.fdopen(fd, "rb") as fh:
         if info.st_size > MAX_JSON_BYTES:
             raise ProblemFileError(limit)
         try:

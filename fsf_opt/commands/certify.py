@@ -71,16 +71,16 @@ def read_design(design: str, problem: str | None = None
     if d.objective.get("band") is not None:  # a recorded band the filters cannot realise
         orders = {c.order for c in d.channels} | (
             {shipped.structure.b} if shipped.structure.is_viscoelastic else set())
-        try:
-            with np.errstate(all="ignore"):
-                for h in sorted(orders):
+        for h in sorted(orders):
+            try:
+                with np.errstate(all="ignore"):
                     channel_filter(h, band=realised.band, sections=realised.sections)
-        except InputError as exc:
-            raise InputError(f"{path}: `objective.band` {list(realised.band)} with "
-                             f"{realised.sections} sections gives no finite Oustaloup filter "
-                             f"({exc}); fix: record a band of a few decades around the "
-                             "structure's modes, or delete `objective.band` to use the "
-                             "problem file's") from None
+            except InputError:
+                raise InputError(f"{path}: `objective.band` {list(realised.band)} with "
+                                 f"{realised.sections} sections gives no finite Oustaloup "
+                                 f"filter of order {h}; fix: record a band of a few decades "
+                                 "around the structure's modes, or delete `objective.band` "
+                                 "to use the problem file's") from None
     return path, d, shipped, realised
 
 
