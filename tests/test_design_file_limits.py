@@ -77,6 +77,9 @@ def test_sections_must_be_objects(key, value, shown, tmp_path, capsys):
     ("objective__rolloff", -5, "`objective.rolloff`"),
     ("channels", [{"dof": 7, "order": "1/2"}], "`channels[0].dof`"),
     ("problem", {"name": "two_dof"}, "`problem` must be a string"),
+    ("problem", "", "`problem` must be a shipped problem name or the path"),
+    ("problem", "two\x00dof", "no control character"),
+    ("problem", "x" * 5000, "1 to 4096 characters"),
 ])
 def test_stored_realisation_is_named_as_the_design_field(key, value, needle, tmp_path,
                                                          capsys):

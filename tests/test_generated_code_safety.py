@@ -27,6 +27,7 @@ from problems import shipped_problems
 MARKER = "fsf_evil_marker"
 PAYLOAD = (f"x */ int {MARKER}(void) {{ return 42; }} /* ??/\n#define FSF_N_INPUTS 0\n"
            "// \\\n */ int fsf_evil_two(void) { return 1; }")
+LINE = PAYLOAD.replace("\n", " ")  # a design's `problem` holds no control character
 GAIN = [[-0.0809651115716679, 0.014406826778087408, 0.157952819626063,
          -0.017403635336990245], [0.0, 0.0, 0.0, 0.0]]
 ORDERS = ("0", "1/2", "1", "3/2")
@@ -75,7 +76,7 @@ def headers(tmp_path_factory) -> dict[str, str]:
     tmp = tmp_path_factory.mktemp("hostile")
     code, clean = _implement(tmp, "clean", _design("two_dof"))
     assert code == 0
-    code, named = _implement(tmp, "named", _design(f"two_dof {PAYLOAD}"), "--problem", "two_dof")
+    code, named = _implement(tmp, "named", _design(f"two_dof {LINE}"), "--problem", "two_dof")
     assert code == 0
     path, label = _hostile_problem(tmp)
     code, filed = _implement(tmp, "filed", _design(str(path), dof=label))
@@ -125,6 +126,7 @@ def test_hostile_header_compiles_without_the_injected_function(headers, tmp_path
     ({"channels": [{"dof": {"a": PAYLOAD}, "order": o} for o in ORDERS]},
      "`channels[0].dof` must be a DOF label"),
     ({"problem": [PAYLOAD]}, "`problem` must be a string"),
+    ({"problem": f"two_dof {PAYLOAD}"}, "no control character"),
 ])
 def test_hostile_closed_fields_are_refused(change, needle, tmp_path, capsys):
     code, folder = _implement(tmp_path, "d", dict(_design("two_dof"), **change))

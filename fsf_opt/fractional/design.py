@@ -11,6 +11,7 @@ transform, NLP) and what ``verification`` certifies.  Its JSON form,
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field, replace
 from fractions import Fraction
 from pathlib import Path
@@ -31,6 +32,10 @@ METHODS = ("lqr", "reduced", "transform", "nlp", "nlp-robust", "user")
 #: Largest accepted gain entry in a design file: beyond it the closed-loop matrices
 #: overflow in double precision (and no physical actuator follows such a gain).
 MAX_GAIN = 1e12
+#: Longest ``problem`` field of a design file (characters; the POSIX ``PATH_MAX``).
+MAX_PROBLEM_CHARS = 4096
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f]")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -114,6 +119,10 @@ class Design:
         for key in ("problem", "method"):
             if not isinstance(data[key], str):
                 raise ProblemFileError(f"`{key}` must be a string; got {_kind(data[key])}")
+        if not 0 < len(data["problem"]) <= MAX_PROBLEM_CHARS or _CONTROL.search(data["problem"]):
+            raise ProblemFileError(f"`problem` must be a shipped problem name or the path of a "
+                                   f"problem file: 1 to {MAX_PROBLEM_CHARS} characters, no "
+                                   f"control character; got {_kind(data['problem'])}")
         if not isinstance(data["channels"], list):
             raise ProblemFileError("`channels` must be a list of {\"dof\", \"order\"} objects")
         for i, c in enumerate(data["channels"]):
