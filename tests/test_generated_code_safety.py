@@ -3,7 +3,8 @@
 A hostile design file (and a hostile problem file it names) carries C code in every free
 string field: the problem name, the problem's title, its DOF and actuator labels (which
 the design's channels then name), and the design's ``solver``/``info``/``objective``
-texts.  ``fsf-opt implement`` must write a header whose code (comments removed) is the
+texts.  ``fsf-opt implement`` (with ``--plot``: a ``$`` formula in the problem's name
+is drawn as text) must write a header whose code (comments removed) is the
 code of the header of the same design without the hostile text, whose comments hold no
 comment opener or closer, no backslash and no ``??`` trigraph, which compiles, and which
 defines no function of the injection.  Fields that are checked against a closed set (the
@@ -27,6 +28,7 @@ from problems import shipped_problems
 MARKER = "fsf_evil_marker"
 PAYLOAD = (f"x */ int {MARKER}(void) {{ return 42; }} /* ??/\n#define FSF_N_INPUTS 0\n"
            "// \\\n */ int fsf_evil_two(void) { return 1; }")
+FORMULA = "$\\frac{$ "  # mathtext that does not parse
 LINE = PAYLOAD.replace("\n", " ")  # a design's `problem` holds no control character
 GAIN = [[-0.0809651115716679, 0.014406826778087408, 0.157952819626063,
          -0.017403635336990245], [0.0, 0.0, 0.0, 0.0]]
@@ -44,6 +46,7 @@ def _hostile_problem(tmp_path: Path) -> tuple[Path, str]:
     """two_dof with hostile title and labels, in a directory whose path holds ``*/``."""
     label = f"w1 {PAYLOAD}"
     text = shipped_problems()["two_dof"].read_text()
+    text = text.replace('name = "two_dof"', "name = " + json.dumps(FORMULA + PAYLOAD), 1)
     text = text.replace('title = "', f'title = {json.dumps(PAYLOAD)}  # "', 1)
     text = text.replace('dof_labels = ["w1", "w2"]', f'dof_labels = [{json.dumps(label)}, "w2"]')
     text = text.replace('actuator_labels = ["u1", "u2"]',
@@ -79,8 +82,8 @@ def headers(tmp_path_factory) -> dict[str, str]:
     code, named = _implement(tmp, "named", _design(f"two_dof {LINE}"), "--problem", "two_dof")
     assert code == 0
     path, label = _hostile_problem(tmp)
-    code, filed = _implement(tmp, "filed", _design(str(path), dof=label))
-    assert code == 0
+    code, filed = _implement(tmp, "filed", _design(str(path), dof=label), "--plot")
+    assert code == 0 and (filed / "responses.png").stat().st_size > 10_000  # no mathtext
     assert label in json.loads((filed / "controller.json").read_text())["inputs"][0]["dof"]
     return {k: (d / "controller.h").read_text() for k, d in
             (("clean", clean), ("named", named), ("filed", filed))}

@@ -137,7 +137,10 @@ def run_implement(args: argparse.Namespace) -> int:
 
 
 def _plot(problem, design, ctrl, delay: bool, path: Path) -> Path:
-    """``responses.png``: sampled-data and continuous realised loop, unit displacement."""
+    """``responses.png``: sampled-data and continuous realised loop, unit displacement.
+    Names from the problem file (its name, DOF and actuator labels) are drawn as plain
+    text (no mathtext: a ``$`` in them is a dollar sign, not a formula that may not parse)."""
+    import matplotlib
     import numpy as np
 
     from fsf_opt.realised.response_plot import plot_responses
@@ -153,7 +156,8 @@ def _plot(problem, design, ctrl, delay: bool, path: Path) -> Path:
     samp = simulate_structure_sampled(problem, design, loop, w0, 0 * w0, duration)
     t = samp.t
     cont = simulate_structure_realised(problem, design, w0, 0 * w0, t)
-    return plot_responses({"realised (continuous)": cont,
-                           f"sampled {ctrl.rate:g} Hz ({ctrl.method})": samp}, path,
-                          reference="realised (continuous)",
-                          title=f"{problem.name}: sampled-data vs continuous realised loop")
+    with matplotlib.rc_context({"text.parse_math": False}):
+        return plot_responses({"realised (continuous)": cont,
+                               f"sampled {ctrl.rate:g} Hz ({ctrl.method})": samp}, path,
+                              reference="realised (continuous)",
+                              title=f"{problem.name}: sampled-data vs continuous realised loop")
