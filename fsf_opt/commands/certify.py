@@ -4,14 +4,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
-from fsf_opt._errors import InputError
 from fsf_opt._io import check_output_dir
 from fsf_opt.commands._checks import MAX_SAMPLES, check_float, check_int, check_scheduler
-from fsf_opt.fractional.design import Design, check_design_fits, design_path
-from fsf_opt.model.problem import Problem, load_problem
-from fsf_opt.realised.variants import compare_realisations, design_realisation
+from fsf_opt.commands._design_file import check_rate_for, read_design
+from fsf_opt.realised.variants import compare_realisations
 
 
 def check_certify_options(args: argparse.Namespace) -> None:
@@ -28,62 +25,6 @@ def check_certify_options(args: argparse.Namespace) -> None:
         check_output_dir(args.out)
 
 
-def read_design(design: str, problem: str | None = None
-                ) -> tuple[Path, Design, Problem, Problem]:
-    """The design file named on the command line, its problem and its realisation.
-
-    Parameters
-    ----------
-    design
-        The ``DESIGN_JSON`` argument (a file, or a directory holding ``design.json``).
-    problem
-        ``--problem``, else the problem named in the design.
-
-    Returns
-    -------
-    path : pathlib.Path
-        The design file.
-    design : Design
-    shipped : Problem
-        The problem as its file defines it.
-    realised : Problem
-        ``shipped`` with the band, sections and roll-off recorded in the design
-        (:func:`fsf_opt.realised.variants.design_realisation`).
-
-    Raises
-    ------
-    InputError
-        A message starting with the design file's path when the design, or the
-        realisation it records, does not fit the problem.
-    """
-    import numpy as np
-
-    from fsf_opt.realised.realisation import channel_filter
-
-    path = design_path(design)
-    d = Design.read(path)
-    shipped = load_problem(problem or d.problem)
-    try:
-        check_design_fits(shipped, d)
-    except InputError as exc:
-        raise type(exc)(f"{path}: {exc}") from None
-    realised = design_realisation(shipped, d)
-    if d.objective.get("band") is not None:  # a recorded band the filters cannot realise
-        orders = {c.order for c in d.channels} | (
-            {shipped.structure.b} if shipped.structure.is_viscoelastic else set())
-        for h in sorted(orders):
-            try:
-                with np.errstate(all="ignore"):
-                    channel_filter(h, band=realised.band, sections=realised.sections)
-            except InputError:
-                raise InputError(f"{path}: `objective.band` {list(realised.band)} with "
-                                 f"{realised.sections} sections gives no finite Oustaloup "
-                                 f"filter of order {h}; fix: record a band of a few decades "
-                                 "around the structure's modes, or delete `objective.band` "
-                                 "to use the problem file's") from None
-    return path, d, shipped, realised
-
-
 def run_certify(args: argparse.Namespace) -> int:
     """CLI handler: 0 when every requested loop is certified, 1 otherwise."""
     from verification.design import certify_design
@@ -93,8 +34,6 @@ def run_certify(args: argparse.Namespace) -> int:
     design_file, design, shipped, problem = read_design(args.design, args.problem)
     out = check_output_dir(args.out or design_file.parent)
     if getattr(args, "loop", None) == "sampled" and getattr(args, "rate", None) is not None:
-        from fsf_opt.commands.implement import check_rate_for
-
         check_rate_for(problem, args.rate)
     progress = None if args.quiet else (
         lambda msg: print(f"  {msg}", file=sys.stderr, flush=True))

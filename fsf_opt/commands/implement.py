@@ -23,11 +23,7 @@ from pathlib import Path
 
 from fsf_opt.realised.discrete import METHODS
 
-__all__ = ["MAX_PERIOD_PHASE", "add_arguments", "check_rate_for", "run_implement"]
-
-#: Largest phase (rad) of the fastest rate of a problem over one sampling period: beyond
-#: it ``expm(A / rate)`` of the sampled plant has lost 12 of its 16 digits.
-MAX_PERIOD_PHASE = 1e12
+__all__ = ["add_arguments", "run_implement"]
 
 
 def _sampled_flags(sp: argparse.ArgumentParser, method_flag: str) -> None:
@@ -63,45 +59,11 @@ def add_arguments(sub) -> None:
     sp.set_defaults(func=lambda args: run_implement(args))
 
 
-def check_rate_for(problem, rate: float, option: str = "--rate") -> float:
-    """``rate`` (Hz, checked by :func:`fsf_opt.realised.discrete.check_rate`), if one
-    sampling period spans at most :data:`MAX_PERIOD_PHASE` rad of the fastest rate of the
-    problem (its highest natural frequency, the band edge of its channel filters, its
-    roll-off corner).
-
-    Raises
-    ------
-    InputError
-        Naming ``option`` and the lowest rate accepted.
-    """
-    import numpy as np
-
-    from fsf_opt._errors import InputError
-    from fsf_opt.realised.discrete import MAX_RATE_HZ, check_rate
-
-    rate = check_rate(rate)
-    om = problem.structure.natural_frequencies()
-    rolloff = getattr(problem, "rolloff", None)
-    fastest, source = max([
-        (float(np.max(om)) if om.size else 0.0, "highest natural frequency"),
-        (float(problem.band[1]), "Oustaloup band edge"),
-        (float(rolloff.frequency) if rolloff is not None else 0.0, "roll-off corner")])
-    lowest = fastest / MAX_PERIOD_PHASE
-    if rate < lowest:
-        fix = f"use `{option}` {lowest:.3g} or more" if lowest <= MAX_RATE_HZ else \
-            f"no rate up to {MAX_RATE_HZ:g} Hz fits: the {source} is the problem"
-        raise InputError(f"`{option}` {rate:g} Hz is too low for this problem: one sampling "
-                         f"period spans {fastest / rate:.3g} rad of its {source} "
-                         f"{fastest:.4g} rad/s; beyond {MAX_PERIOD_PHASE:g} rad the sampled "
-                         f"plant expm(A / rate) has lost 12 of its 16 digits; {fix}")
-    return rate
-
-
 def run_implement(args: argparse.Namespace) -> int:
     """CLI handler (module docstring)."""
     from fsf_opt._errors import InputError
     from fsf_opt._io import check_output_dir, write_artefacts
-    from fsf_opt.commands.certify import read_design
+    from fsf_opt.commands._design_file import check_rate_for, read_design
     from fsf_opt.realised.controller_export import controller_files
     from fsf_opt.realised.discrete import band_warning, check_rate, discretise
     from verification._findings import _nearest_modes
