@@ -88,6 +88,14 @@ def test_stored_realisation_is_named_as_the_design_field(key, value, needle, tmp
     assert "--rolloff" not in err and "`gain`" not in err and "`band`" not in err
 
 
+def test_a_channel_listed_twice_is_refused(tmp_path, capsys):
+    # the channels of a design are then bounded by its model (DOFs x orders on the grid)
+    folder = _write(tmp_path, _with(channels=[{"dof": "w1", "order": "1/2"}] * 3,
+                                    gain=[[0.1] * 3, [0.0] * 3]))
+    _refused(capsys, folder, _implement(folder), "`channels[1]` repeats `channels[0]` "
+             "(D^1/2 w1)")
+
+
 def test_certify_reads_the_design_the_same_way(tmp_path, capsys):
     folder = _write(tmp_path, _with(objective__rolloff="bad"))
     _refused(capsys, folder, ["certify", str(folder), "--quiet"], "`objective.rolloff`")

@@ -142,11 +142,17 @@ class Design:
         base = parse_order(data.get("base_order", "1/2"), name="base_order")
         if base == 0:
             raise ProblemFileError("`base_order` must be 1/n with n >= 1; got 0")
-        _check_on_grid(channels_from(data["channels"]), base, "`base_order`")
+        chans = channels_from(data["channels"])
+        _check_on_grid(chans, base, "`base_order`")
+        seen: dict[Channel, int] = {}
+        for i, c in enumerate(chans):  # so that the channels are bounded by the model
+            if seen.setdefault(c, i) != i:
+                raise ProblemFileError(f"`channels[{i}]` repeats `channels[{seen[c]}]` "
+                                       f"({c}); list every channel once")
         sections = {key: _table(data.get(key), key) for key in ("objective", "solver", "info")}
         _check_realisation(sections["objective"])
         return cls(problem=data["problem"], method=data["method"],
-                   channels=channels_from(data["channels"]), gain=gain,
+                   channels=chans, gain=gain,
                    base_order=data.get("base_order", "1/2"), **sections)
 
     @classmethod
