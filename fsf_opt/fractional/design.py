@@ -6,6 +6,14 @@ transform, NLP) and what ``verification`` certifies.  Its JSON form,
 ``problem``, ``method``, ``channels`` (``[{"dof", "order"}]``), ``gain``
 (actuators x channels), ``objective`` (``J``, ``J_lqr``, ``ratio``) and ``solver``
 (``status``, ``iterations``, ``wall_s``), plus ``base_order`` and ``info``.
+
+A design file is input like any other: :meth:`Design.read` reads it within the limits of
+:func:`fsf_opt._io.read_json_file` and :meth:`Design.from_dict` checks every field it
+uses -- ``problem`` a name or path (at most :data:`MAX_PROBLEM_CHARS` characters, no
+control character), ``method`` one of :data:`METHODS`, each channel once with a string
+DOF and an order on the base grid, ``gain`` finite with ``|g| <= MAX_GAIN``,
+``objective``/``solver``/``info`` JSON objects, and the recorded realisation
+``objective.band``/``sections``/``rolloff`` -- with a one-line message naming the field.
 """
 
 from __future__ import annotations
