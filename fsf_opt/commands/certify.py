@@ -4,13 +4,11 @@ from __future__ import annotations
 
 import argparse
 import sys
-from pathlib import Path
 
 from fsf_opt._io import check_output_dir
 from fsf_opt.commands._checks import MAX_SAMPLES, check_float, check_int, check_scheduler
-from fsf_opt.fractional.design import Design, check_design_fits
-from fsf_opt.model.problem import load_problem
-from fsf_opt.realised.variants import compare_realisations, design_realisation
+from fsf_opt.commands._design_file import check_rate_for, read_design
+from fsf_opt.realised.variants import compare_realisations
 
 
 def check_certify_options(args: argparse.Namespace) -> None:
@@ -33,13 +31,10 @@ def run_certify(args: argparse.Namespace) -> int:
     from verification.report import write_report
 
     check_certify_options(args)
-    path = Path(args.design)
-    design = Design.read(path)
-    shipped = load_problem(args.problem or design.problem)
-    check_design_fits(shipped, design)
-    problem = design_realisation(shipped, design)  # the band and sections it was made on
-    design_file = path if path.is_file() else path / "design.json"
+    design_file, design, shipped, problem = read_design(args.design, args.problem)
     out = check_output_dir(args.out or design_file.parent)
+    if getattr(args, "loop", None) == "sampled" and getattr(args, "rate", None) is not None:
+        check_rate_for(problem, args.rate)
     progress = None if args.quiet else (
         lambda msg: print(f"  {msg}", file=sys.stderr, flush=True))
     cert = certify_design(problem, design, loop=args.loop, robust=args.robust,

@@ -65,11 +65,9 @@ def run_implement(args: argparse.Namespace) -> int:
     """CLI handler (module docstring)."""
     from fsf_opt._errors import InputError
     from fsf_opt._io import check_output_dir, write_artefacts
-    from fsf_opt.fractional.design import Design
-    from fsf_opt.model.problem import load_problem
+    from fsf_opt.commands._design_file import check_rate_for, read_design
     from fsf_opt.realised.controller_export import controller_files
     from fsf_opt.realised.discrete import band_warning, check_rate, discretise
-    from fsf_opt.realised.variants import design_realisation
     from verification._findings import _nearest_modes
     from verification._rates import sampled_part
 
@@ -77,11 +75,9 @@ def run_implement(args: argparse.Namespace) -> int:
         raise InputError("`--rate` is required: the sampling rate of the controller in Hz")
     rate = check_rate(args.rate)
     t0, c0 = time.perf_counter(), time.process_time()
-    path = Path(args.design)
-    design_file = path if path.is_file() else path / "design.json"
+    design_file, design, _, problem = read_design(args.design, args.problem)
     out = check_output_dir(args.out or design_file.parent)
-    design = Design.read(path)
-    problem = design_realisation(load_problem(args.problem or design.problem), design)
+    rate = check_rate_for(problem, rate)
     ctrl = discretise(problem, design, rate, method=args.discretise, memory=args.memory)
     files = controller_files(ctrl, problem=problem, design=design, delay=args.delay)
     cert, _, text, _ = sampled_part(
@@ -105,7 +101,10 @@ def run_implement(args: argparse.Namespace) -> int:
 
 
 def _plot(problem, design, ctrl, delay: bool, path: Path) -> Path:
-    """``responses.png``: sampled-data and continuous realised loop, unit displacement."""
+    """``responses.png``: sampled-data and continuous realised loop, unit displacement.
+    Names from the problem file (its name, DOF and actuator labels) are drawn as plain
+    text (no mathtext: a ``$`` in them is a dollar sign, not a formula that may not parse)."""
+    import matplotlib
     import numpy as np
 
     from fsf_opt.realised.response_plot import plot_responses
@@ -121,7 +120,8 @@ def _plot(problem, design, ctrl, delay: bool, path: Path) -> Path:
     samp = simulate_structure_sampled(problem, design, loop, w0, 0 * w0, duration)
     t = samp.t
     cont = simulate_structure_realised(problem, design, w0, 0 * w0, t)
-    return plot_responses({"realised (continuous)": cont,
-                           f"sampled {ctrl.rate:g} Hz ({ctrl.method})": samp}, path,
-                          reference="realised (continuous)",
-                          title=f"{problem.name}: sampled-data vs continuous realised loop")
+    with matplotlib.rc_context({"text.parse_math": False}):
+        return plot_responses({"realised (continuous)": cont,
+                               f"sampled {ctrl.rate:g} Hz ({ctrl.method})": samp}, path,
+                              reference="realised (continuous)",
+                              title=f"{problem.name}: sampled-data vs continuous realised loop")
