@@ -66,10 +66,7 @@ def run_implement(args: argparse.Namespace) -> int:
     from fsf_opt._errors import InputError
     from fsf_opt._io import check_output_dir, write_artefacts
     from fsf_opt.commands._design_file import check_rate_for, read_design
-    from fsf_opt.realised.controller_export import controller_files
-    from fsf_opt.realised.discrete import band_warning, check_rate, discretise
-    from verification._findings import _nearest_modes
-    from verification._rates import sampled_part
+    from fsf_opt.realised.discrete import check_rate
 
     if args.rate is None:
         raise InputError("`--rate` is required: the sampling rate of the controller in Hz")
@@ -77,6 +74,13 @@ def run_implement(args: argparse.Namespace) -> int:
     t0, c0 = time.perf_counter(), time.process_time()
     design_file, design, _, problem = read_design(args.design, args.problem)
     out = check_output_dir(args.out or design_file.parent)
+    # the input is read and checked: only now the discretisation and certificate modules
+    # (scipy.signal, cvxpy), so that a bad design file is refused without their import cost
+    from fsf_opt.realised.controller_export import controller_files
+    from fsf_opt.realised.discrete import band_warning, discretise
+    from verification._findings import _nearest_modes
+    from verification._rates import sampled_part
+
     rate = check_rate_for(problem, rate)
     ctrl = discretise(problem, design, rate, method=args.discretise, memory=args.memory)
     files = controller_files(ctrl, problem=problem, design=design, delay=args.delay)

@@ -42,7 +42,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.linalg as sla
-import scipy.signal as sig
 
 from fsf_opt._errors import InputError
 from fsf_opt.realised.realisation import channel_filter
@@ -217,6 +216,8 @@ def _sos(method: str, rate: float, f, A, B, C, D) -> np.ndarray:
         zd = np.real_if_close(zd, tol=1e6)
         pd = np.real_if_close(pd, tol=1e6)
         k = d
+    import scipy.signal as sig  # here, not at import: `implement` checks its input first
+
     lag = len(pd) - len(zd)   # strictly proper (zoh with a roll-off): zpk2sos pads zeros at
     sos = sig.zpk2sos(np.concatenate([zd, np.zeros(lag)]), pd, float(np.real(k)),
                       pairing="nearest")          # the origin, each a one-sample advance
@@ -262,6 +263,8 @@ def _channel(chan, method: str, rate: float, band, sections: int,
         B[0, 0] = 1.0
         return DiscreteChannel(A=A, B=B, C=taps[None, 1:].copy(), D=taps[None, :1].copy(),
                                kind="fir", taps=taps, **common)
+    import scipy.signal as sig
+
     A, B, C, D, _ = sig.cont2discrete(f.state_space(), 1.0 / rate, method=_SCIPY[method])
     return DiscreteChannel(A=A, B=B, C=C, D=D, kind="ss",
                            sos=_sos(method, rate, f, A, B, C, D), **common)
