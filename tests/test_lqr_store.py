@@ -1,5 +1,5 @@
 """The persistent J_lqr store (fsf_opt.realised.lqr_store, issue 8): a large plant's CARE
-is solved once across runs, and a stored value is only used when it is plausible and its
+is solved once across runs, and a stored solution is only used when it is plausible and its
 name (a digest of plant and weights) matches."""
 
 import json
@@ -17,7 +17,7 @@ def store(tmp_path, monkeypatch):
     return tmp_path
 
 
-def _no_care(problem):
+def _no_care(*args):
     raise AssertionError("the CARE was solved again")
 
 
@@ -25,7 +25,7 @@ def test_solved_once_across_problem_objects(store, monkeypatch):
     J, err = evaluate.lqr_value(load_problem("two_dof"))
     files = list(store.glob("lqr-*.json"))
     assert len(files) == 1 and json.loads(files[0].read_text())["J_lqr"] == J
-    monkeypatch.setattr(evaluate, "lqr_plant", _no_care)
+    monkeypatch.setattr(evaluate, "_solve_lqr", _no_care)
     assert evaluate.lqr_value(load_problem("two_dof")) == (J, err)
 
 

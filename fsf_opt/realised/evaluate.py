@@ -60,21 +60,42 @@ def lqr_plant(problem: Problem):
 
     Cached per problem object: the CARE is solved once per problem, and every NLP on
     a realised loop of that problem reuses it (:func:`loop_lqr`); its error bound is
-    :func:`lqr_bound_error`.
+    :func:`lqr_bound_error`.  From :data:`~fsf_opt.realised.lqr_store.STORE_STATES`
+    modal plant states on, the solution is also kept across runs by
+    :mod:`fsf_opt.realised.lqr_store` (named by a digest of the model as read,
+    :func:`~fsf_opt.realised.lqr_store.problem_key`), and a stored one is used only
+    after its check (:func:`~fsf_opt.realised.lqr_store.check`) has recomputed ``J_lqr``
+    and its bound from it.
     """
+    from fsf_opt.realised import lqr_store
+
     hit = _LQR_CACHE.get(problem)
     if hit is not None:
         return hit
+    plant = realised_plant(problem)
+    Q, X0 = plant.weight(problem.Q), plant.covariance(initial_covariance(problem))
+    key = None
+    if 2 * problem.structure.n_dof >= lqr_store.STORE_STATES:  # modal states
+        key = lqr_store.problem_key(problem)
+        cost = lqr_store.lookup(key, plant.A, plant.B, Q, problem.R, X0)
+        if cost is not None:
+            return _LQR_CACHE.put(problem, cost)
+    cost = _solve_lqr(plant, Q, problem.R, X0)
+    if key is not None:
+        lqr_store.remember(key, cost, meta={"problem": problem.name, "states": plant.n})
+    return _LQR_CACHE.put(problem, cost)
+
+
+def _solve_lqr(plant: Plant, Q, R, X0):
+    """The modal bracket (:func:`_modal_lqr`) where it applies, else the full CARE."""
     from fsf_opt.realised.lqr_cost import lqr_cost
     from fsf_opt.thesis.lqr import newton_start
 
-    plant = realised_plant(problem)
-    Q, X0 = plant.weight(problem.Q), plant.covariance(initial_covariance(problem))
-    cost = _modal_lqr(plant, Q, problem.R, X0)
+    cost = _modal_lqr(plant, Q, R, X0)
     if cost is None:
-        cost = lqr_cost(plant.A, plant.B, Q, problem.R, X0,
-                        G0=newton_start(plant.A, plant.B, plant.N, Q=Q, R=problem.R))
-    return _LQR_CACHE.put(problem, cost)
+        cost = lqr_cost(plant.A, plant.B, Q, R, X0,
+                        G0=newton_start(plant.A, plant.B, plant.N, Q=Q, R=R))
+    return cost
 
 
 def _modal_lqr(plant: Plant, Q, R, X0):
@@ -97,31 +118,10 @@ def _modal_lqr(plant: Plant, Q, R, X0):
                    bracket={k: v for k, v in b.items() if k != "S"})
 
 
-#: ``(J_lqr, J_lqr_error)`` of problems whose value came from the store.
-_LQR_VALUES = PerProblem(8)
-
-
 def lqr_value(problem: Problem) -> tuple[float, float]:
-    """``(J_lqr, J_lqr_error)``: :func:`lqr_plant`'s, cached per problem object and, from
-    :data:`~fsf_opt.realised.lqr_store.STORE_STATES` modal plant states on, kept across
-    runs by :mod:`fsf_opt.realised.lqr_store` (named by a digest of the model as read,
-    :func:`~fsf_opt.realised.lqr_store.problem_key`)."""
-    from fsf_opt.realised import lqr_store
-
-    stored = _LQR_VALUES.get(problem)
-    if stored is not None:
-        return stored
-    n_plant = 2 * problem.structure.n_dof    # modal states (filter states come on top)
-    if _LQR_CACHE.get(problem) is not None or n_plant < lqr_store.STORE_STATES:
-        cost = lqr_plant(problem)
-        return float(cost.J), float(cost.J_error)
-    key = lqr_store.problem_key(problem)
-    value = lqr_store.lookup(key)
-    if value is None:
-        cost = lqr_plant(problem)
-        value = (float(cost.J), float(cost.J_error))
-        lqr_store.remember(key, *value, meta={"problem": problem.name, "states": n_plant})
-    return _LQR_VALUES.put(problem, value)
+    """``(J_lqr, J_lqr_error)`` of :func:`lqr_plant`."""
+    cost = lqr_plant(problem)
+    return float(cost.J), float(cost.J_error)
 
 
 def lqr_bound(problem: Problem) -> float:

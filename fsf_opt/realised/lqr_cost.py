@@ -13,13 +13,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from fsf_opt._errors import NotStabilisableError
+from fsf_opt._errors import InputError, NotStabilisableError
 from fsf_opt._validate import check_gain as _gain
 from fsf_opt._validate import validate_plant
 from fsf_opt.realised.lyapunov import SchurFactor, residual, schur_factor, trace_index
 from fsf_opt.realised.performance import INDEX_RTOL, STABILITY_RTOL, _check_index, _spectrum_test
 
-__all__ = ["LqrCost", "lqr_cost"]
+__all__ = ["LqrCost", "lqr_cost", "lqr_from_solution"]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -92,6 +92,39 @@ def lqr_cost(A: object, B: object, Q: object, R: object, X0: object, *,
     from fsf_opt.thesis.lqr import solve_care
 
     S = solve_care(A, B, Q, R, None if G0 is None else _gain(G0, B.shape[1], A.shape[0]))
+    return _from_solution(A, B, Q, R, X0, S, stability_rtol)
+
+
+def lqr_from_solution(A: object, B: object, Q: object, R: object, X0: object, S: object, *,
+                      stability_rtol: float = STABILITY_RTOL) -> LqrCost:
+    """:func:`lqr_cost` from a given candidate CARE solution ``S`` (no CARE is solved).
+
+    Everything :func:`lqr_cost` does after its CARE solve is done with ``S``: the gain,
+    the stability margin of its loop, the index of the gain and the error bound from the
+    CARE residual of ``S``, and the tolerance :data:`INDEX_RTOL` on that bound.  So the
+    result is the same as :func:`lqr_cost`'s when ``S`` is the solution it computes, and
+    any other ``S`` either gives ``J_lqr`` within its computed bound or raises: this is how
+    a stored ``S`` is checked (:mod:`fsf_opt.realised.lqr_store`).  The cost is one real
+    Schur form of ``A - B K`` and a few Lyapunov and matrix products (no Riccati solve).
+
+    Raises
+    ------
+    InputError
+        Bad shapes or weights, or ``S`` not a finite symmetric ``n x n`` array.
+    NotStabilisableError, SolverError
+        As :func:`lqr_cost`: ``S`` does not give a stabilising gain, or its residual is
+        too large for ``J_lqr`` to meet :data:`INDEX_RTOL`.
+    """
+    A, B, _, Q, R, X0 = validate_plant(A, B, None, Q, R, X0)
+    S = np.asarray(S)
+    if S.dtype != np.float64 or S.shape != A.shape or not np.all(np.isfinite(S)) \
+            or not np.array_equal(S, S.T):
+        raise InputError("`S` must be a finite symmetric float64 array of the shape of `A`")
+    return _from_solution(A, B, Q, R, X0, S, stability_rtol)
+
+
+def _from_solution(A, B, Q, R, X0, S, stability_rtol) -> LqrCost:
+    """:func:`lqr_cost` after the CARE solve (validated arguments)."""
     if not np.all(np.isfinite(S)):
         raise NotStabilisableError("LQR failed: the CARE solution is not finite")
     K = np.linalg.solve(R, B.T @ S)

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["BRACKET_RTOL", "MODAL_LQR_STATES", "BracketStalled", "modal_lqr_bracket"]
+__all__ = ["BRACKET_RTOL", "MODAL_LQR_STATES", "BracketStalled", "bracket_of", "modal_lqr_bracket"]
 
 #: Target relative width of the bracket ``(J_up - J_low) / J_low``.
 BRACKET_RTOL = 1e-6
@@ -109,6 +109,48 @@ def _positive_definite(S: np.ndarray) -> bool:
     return True
 
 
+def _q_min(Q: np.ndarray) -> float:
+    """A rigorous lower bound ``q`` of ``lambda_min(Q)`` (``ValueError`` unless ``q > 0``)."""
+    qev = np.linalg.eigvalsh(0.5 * (Q + Q.T))
+    q = float(qev[0]) - 4 * Q.shape[0] * np.finfo(float).eps * float(qev[-1])
+    if not q > 0:
+        raise ValueError("modal_lqr_bracket needs a positive definite Q")
+    return q
+
+
+def _bracket(A, B, Q, R, X0, S, q: float) -> dict:
+    """``{"J_low", "J_up", "mu_lo", "mu_hi", "trace_S_X0"}`` of a symmetric ``S``."""
+    lo, hi, err = _residual_range(A, B, Q, R, S)
+    mu_lo, mu_hi = (max(0.0, -lo) + err) / q, (max(0.0, hi) + err) / q
+    trace = float(np.sum(S * X0))
+    J_low = trace / (1 + mu_lo)
+    positive = _positive_definite(S)
+    J_up = trace / (1 - mu_hi) if (mu_hi < 1 and positive) else np.inf
+    return {"J_low": J_low, "J_up": J_up, "mu_lo": mu_lo, "mu_hi": mu_hi,
+            "trace_S_X0": trace}
+
+
+def bracket_of(A, B, Q, R, X0, S) -> dict:
+    """The rigorous bracket ``J_low <= J_lqr <= J_up`` proved by any symmetric ``S``.
+
+    The bounds of the module docstring hold for every symmetric ``S`` (not only the one
+    :func:`modal_lqr_bracket` assembles), so a stored ``S`` is checked by this one round:
+    a wrong ``S`` gives a wide bracket, never a wrong one.  Cost: a few dense ``n x n``
+    products, one Cholesky and one symmetric eigenvalue problem.
+
+    Returns
+    -------
+    dict
+        ``{"J_low", "J_up", "mu_lo", "mu_hi", "trace_S_X0"}``.
+
+    Raises
+    ------
+    ValueError
+        ``Q`` not positive definite.
+    """
+    return _bracket(A, B, Q, R, X0, S, _q_min(Q))
+
+
 def modal_lqr_bracket(A, B, Q, R, X0, N: int, *, rtol: float = BRACKET_RTOL,
                       first_modes: int = FIRST_MODES) -> dict:
     """``{"J_low", "J_up", "S", "modes", "rounds", ...}`` (module docstring).
@@ -130,23 +172,16 @@ def modal_lqr_bracket(A, B, Q, R, X0, N: int, *, rtol: float = BRACKET_RTOL,
     """
     if A.shape[0] != 2 * N:
         raise ValueError("modal_lqr_bracket needs a plant of 2N modal states")
-    qev = np.linalg.eigvalsh(0.5 * (Q + Q.T))
-    q = float(qev[0]) - 4 * Q.shape[0] * np.finfo(float).eps * float(qev[-1])
-    if not q > 0:
-        raise ValueError("modal_lqr_bracket needs a positive definite Q")
+    q = _q_min(Q)
     freqs = np.abs(np.diag(A[:N, N:]))
     order = np.argsort(freqs, kind="stable")
     r = min(N, first_modes)
     rounds = []
     while True:
         S = _assemble(A, B, Q, R, N, np.sort(order[:r]))
-        lo, hi, err = _residual_range(A, B, Q, R, S)
-        mu_lo, mu_hi = (max(0.0, -lo) + err) / q, (max(0.0, hi) + err) / q
-        trace = float(np.sum(S * X0))
-        J_low = trace / (1 + mu_lo)
-        positive = _positive_definite(S)
-        J_up = trace / (1 - mu_hi) if (mu_hi < 1 and positive) else np.inf
-        rounds.append({"modes": r, "mu_lo": mu_lo, "mu_hi": mu_hi, "J_low": J_low,
+        b = _bracket(A, B, Q, R, X0, S, q)
+        J_low, J_up, trace, mu_lo = b["J_low"], b["J_up"], b["trace_S_X0"], b["mu_lo"]
+        rounds.append({"modes": r, "mu_lo": mu_lo, "mu_hi": b["mu_hi"], "J_low": J_low,
                        "J_up": J_up})
         if (J_up - J_low) <= rtol * J_low or r == N:
             break
