@@ -6,16 +6,24 @@ computes anything, renders its artefacts to bytes, and writes them with
 are renamed into place last, so a failure at any point leaves either the complete
 old set or the complete new set.  Files are created with the user's umask (0644
 under the usual umask 022), not the 0600 of :func:`tempfile.mkstemp`.
+
+A folder holds one consistent set: files of an earlier run that the new set makes stale
+(the certificate and controller of an older design, the response plots of an older bench;
+:data:`ARTEFACTS`, :data:`STALE_AFTER`) are removed in the same replacement, and restored
+with the rest if it fails.  Only names of the sets fsf-opt writes are ever removed.
 """
 
 from __future__ import annotations
 
 import errno
+import fnmatch
 import json
 import os
 import shutil
+import stat
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -25,6 +33,25 @@ from fsf_opt._errors import InputError
 
 #: Longest file or directory name accepted in an output path (POSIX ``NAME_MAX``).
 NAME_MAX = 255
+
+#: The files each command writes into its folder (names or :mod:`fnmatch` patterns).
+ARTEFACTS: dict[str, tuple[str, ...]] = {
+    "design": ("design.json",),
+    "certify": ("certificate.json", "certificate.md", "poles.png"),
+    "implement": ("controller.json", "controller.h", "responses.png"),
+    "bench": ("bench.md", "bench.csv", "bench.json", "bench.png", "responses_*.png"),
+    "scale": ("scale.md", "scale.json", "scale.png"),
+}
+#: What a new set of a command makes stale in its folder: a new design invalidates the
+#: certificate and the controller made from the old one (``certify`` and ``implement``
+#: write next to the design by default); a bench's response plots are its own
+#: (:func:`stale_names`: those an older ``bench.json`` names and the new set lacks).
+STALE_AFTER: dict[str, tuple[str, ...]] = {
+    "design": ARTEFACTS["certify"] + ARTEFACTS["implement"],
+    "bench": ("responses_*.png",),
+}
+#: Largest earlier ``bench.json`` read to find the response plots it wrote.
+MAX_MANIFEST_BYTES = 64 << 20
 
 
 def to_jsonable(obj: Any) -> Any:
@@ -150,14 +177,78 @@ def _backup(target: Path) -> str | None:
     return bak
 
 
-def write_artefacts(out_dir: str | os.PathLike, files: Mapping[str, bytes | str]
-                    ) -> dict[str, Path]:
-    """Write a set of files into ``out_dir`` so that they are replaced together.
+@dataclass(frozen=True)
+class ArtefactSet:
+    """What :func:`write_set` did: the files written and the stale ones removed."""
+
+    written: dict[str, Path]
+    removed: list[Path] = field(default_factory=list)
+
+    def wrote_line(self) -> str:
+        """``wrote A, B, C`` (every file written), then ``; removed stale ...`` if any."""
+        line = "wrote " + ", ".join(str(p) for p in self.written.values())
+        if self.removed:
+            line += "; removed stale " + ", ".join(p.name for p in self.removed) + \
+                " (of an earlier run)"
+        return line
+
+
+def _known_artefact(name: str) -> bool:
+    patterns = {p for names in ARTEFACTS.values() for p in names}
+    return any(fnmatch.fnmatchcase(name, p) for p in patterns)
+
+
+def _regular_file(path: Path) -> bool:
+    try:
+        return stat.S_ISREG(os.lstat(path).st_mode)
+    except OSError:
+        return False
+
+
+def stale_names(out_dir: str | os.PathLike, command: str, new: Iterable[str]) -> list[str]:
+    """Files in ``out_dir`` that a new set of ``command`` (file names ``new``) makes stale.
+
+    The fixed names of :data:`STALE_AFTER` that exist as regular files; for a pattern
+    (``responses_*.png`` of ``bench``), only the matching names that the folder's earlier
+    ``bench.json`` lists as written by it, so that a user's own file is never taken for
+    one of ours.  Nothing when the folder does not exist.
+    """
+    out, keep = Path(out_dir), set(new)
+    names: list[str] = []
+    for pattern in STALE_AFTER.get(command, ()):
+        if any(c in pattern for c in "*?["):
+            candidates = [n for n in _listed_plots(out / "bench.json")
+                          if fnmatch.fnmatchcase(n, pattern)]
+        else:
+            candidates = [pattern]
+        names += [n for n in candidates if n not in keep and n not in names
+                  and _regular_file(out / n)]
+    return names
+
+
+def _listed_plots(manifest: Path) -> list[str]:
+    """The ``responses_png`` names an earlier ``bench.json`` lists (plain names only;
+    nothing when it is missing, too large or unreadable)."""
+    try:
+        if not _regular_file(manifest) or manifest.stat().st_size > MAX_MANIFEST_BYTES:
+            return []
+        rows = json.loads(manifest.read_bytes().decode("utf-8"))["rows"]
+        names = [r.get("responses_png") for r in rows if isinstance(r, dict)]
+    except (OSError, ValueError, RecursionError, UnicodeError, KeyError, TypeError):
+        return []
+    return [n for n in names if isinstance(n, str) and n == os.path.basename(n)
+            and n not in ("", ".", "..")]
+
+
+def write_set(out_dir: str | os.PathLike, files: Mapping[str, bytes | str], *,
+              stale: Iterable[str] = ()) -> ArtefactSet:
+    """Write a set of files into ``out_dir`` so that they are replaced together, and remove
+    the ``stale`` files of an earlier run in the same replacement.
 
     Every file is written to a temporary name in ``out_dir`` first; only when all
-    of them are written are they renamed into place.  If a rename fails, the files
-    already replaced are restored, so ``out_dir`` holds either the complete old set
-    or the complete new set.
+    of them are written are they renamed into place, and then the stale files removed.
+    If a rename or a removal fails, the files already replaced or removed are restored,
+    so ``out_dir`` holds either the complete old set or the complete new set.
 
     Parameters
     ----------
@@ -165,11 +256,15 @@ def write_artefacts(out_dir: str | os.PathLike, files: Mapping[str, bytes | str]
         The directory (created, with its parents, if missing).
     files
         ``{file name: content}``; ``str`` content is UTF-8 encoded.
+    stale
+        Names of files in ``out_dir`` to remove (:func:`stale_names`); a name that is not
+        one of fsf-opt's artefacts (:data:`ARTEFACTS`), that is in ``files`` or that is not
+        a regular file is left alone.
 
     Returns
     -------
-    dict of str to pathlib.Path
-        The written paths, by file name.
+    ArtefactSet
+        The written paths by file name, and the paths removed.
 
     Raises
     ------
@@ -180,6 +275,7 @@ def write_artefacts(out_dir: str | os.PathLike, files: Mapping[str, bytes | str]
     mode = 0o666 & ~_umask()
     temps: dict[str, str] = {}
     done: list[tuple[Path, str | None, bool]] = []  # target, its backup, replaced yet
+    removed: list[Path] = []
     try:
         out.mkdir(parents=True, exist_ok=True)
         for name, data in files.items():
@@ -190,6 +286,15 @@ def write_artefacts(out_dir: str | os.PathLike, files: Mapping[str, bytes | str]
             done.append((target, _backup(target), False))
             os.replace(tmp, target)
             done[-1] = (target, done[-1][1], True)
+        for name in dict.fromkeys(stale):
+            target = out / name
+            if name in files or os.path.basename(name) != name or not _known_artefact(name) \
+                    or not _regular_file(target):
+                continue
+            done.append((target, _backup(target), False))
+            target.unlink()
+            done[-1] = (target, done[-1][1], True)
+            removed.append(target)
     except BaseException as exc:
         for target, bak, replaced in reversed(done):
             if replaced and bak is None:
@@ -206,7 +311,13 @@ def write_artefacts(out_dir: str | os.PathLike, files: Mapping[str, bytes | str]
     for _, bak, _ in done:
         if bak is not None:
             Path(bak).unlink(missing_ok=True)
-    return {name: out / name for name in files}
+    return ArtefactSet({name: out / name for name in files}, removed)
+
+
+def write_artefacts(out_dir: str | os.PathLike, files: Mapping[str, bytes | str], *,
+                    stale: Iterable[str] = ()) -> dict[str, Path]:
+    """:func:`write_set`, returning only the written paths by file name."""
+    return write_set(out_dir, files, stale=stale).written
 
 
 def write_atomic(path: str | os.PathLike, data: bytes | str) -> Path:

@@ -4,7 +4,9 @@ One row per problem and method (``lqr``, ``reduced`` where the problem defines a
 reduced-state sensor set, ``transform``, ``nlp``): channels and sensors, the
 realised-loop ``J / J_lqr``, the ideal- and realised-loop verdicts and margins on
 the full model, the worst unstable mode, and the design and certification wall
-times.  Written as ``bench.md``, ``bench.csv``, ``bench.json`` and ``bench.png``.
+times.  Written as ``bench.md``, ``bench.csv``, ``bench.json``, ``bench.png`` and one
+``responses_PROBLEM.png`` per problem with certified designs; response plots an earlier
+bench left in the folder are removed with the same replacement.
 
 ``--scale`` measures design and certification time against model size on the
 structure families (``cantilever_beam:N``, ``pad_chain:N``) and fits the empirical
@@ -23,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from fsf_opt._errors import FsfError, InputError
-from fsf_opt._io import check_output_dir, json_bytes, to_jsonable, write_artefacts
+from fsf_opt._io import check_output_dir, json_bytes, stale_names, to_jsonable, write_set
 from fsf_opt.commands._checks import check_scheduler
 from fsf_opt.commands._progress import ProgressBar
 
@@ -286,12 +288,19 @@ def run_bench(args: argparse.Namespace) -> int:
     names = " ".join(args.problems) or "(default: " + ", ".join(DEFAULT_PROBLEMS) + ")"
     header = (f"# fsf-opt bench\n\nCommand: `fsf-opt bench {' '.join(args.problems)}` "
               f"{'' if args.problems else names}; total wall time {wall:.1f} s.\n\n")
-    write_artefacts(out, {"bench.md": header + table, "bench.csv": _csv(rows),
-                          "bench.json": json_bytes({"rows": rows, "wall_s": wall}),
-                          "bench.png": bench_plot(rows), **plots})
+    written = write_bench(out, {"bench.md": header + table, "bench.csv": _csv(rows),
+                                "bench.json": json_bytes({"rows": rows, "wall_s": wall}),
+                                "bench.png": bench_plot(rows), **plots})
     print(table)
-    print(f"wrote {out / 'bench.md'}, bench.csv, bench.json, bench.png ({wall:.1f} s)")
+    print(f"{written.wrote_line()} ({wall:.1f} s)")
     return 0
+
+
+def write_bench(out: Path, files: dict):
+    """Write a bench's set (``bench.*`` and its ``responses_*.png``) into ``out``, removing
+    in the same replacement the response plots an earlier bench there wrote and this one
+    does not (:func:`fsf_opt._io.stale_names`); returns the :class:`~fsf_opt._io.ArtefactSet`."""
+    return write_set(out, files, stale=stale_names(out, "bench", files))
 
 
 def load_rows(path: str | Path) -> list[dict]:

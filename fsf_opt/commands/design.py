@@ -8,7 +8,7 @@ import sys
 from pathlib import Path
 
 from fsf_opt._errors import InputError
-from fsf_opt._io import check_output_dir, json_bytes, write_artefacts
+from fsf_opt._io import check_output_dir, json_bytes, stale_names, write_set
 from fsf_opt._timing import timed_stage
 from fsf_opt.commands._checks import check_float, check_int, check_scheduler
 from fsf_opt.fractional.design import Design
@@ -109,7 +109,8 @@ def run_design(args: argparse.Namespace) -> int:
     realisations = timed_stage(progress, "realisation variants",
                                lambda: realisation_summary(shipped, problem, design))
     design = design.with_(objective=dict(design.objective, realisations=realisations))
-    path = write_artefacts(out, {"design.json": json_bytes(design.to_dict())})["design.json"]
+    files = {"design.json": json_bytes(design.to_dict())}
+    written = write_set(out, files, stale=stale_names(out, "design", files))
     obj = design.objective
     chans = ", ".join(str(c) for c in design.channels)
     print(f"{problem.name}: method {design.method}, {len(design.channels)} channels ({chans})")
@@ -139,7 +140,7 @@ def run_design(args: argparse.Namespace) -> int:
     val = design.info.get("validation")
     if isinstance(val, dict) and val.get("gap") is not None:
         print(f"  exhaustive enumeration: gap J_selected/J_best - 1 = {val['gap']:.3g}")
-    print(f"  wrote {path}")
+    print(f"  {written.wrote_line()}")
     return 0
 
 
