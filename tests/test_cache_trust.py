@@ -137,6 +137,14 @@ def test_a_modal_bracket_is_stored_and_checked(store, monkeypatch, capsys):
     assert len(_warnings(capsys.readouterr().err)) == 1
 
 
+def test_a_wide_bracket_is_not_stored(store, monkeypatch, capsys):
+    monkeypatch.setattr(lqr_modal, "MODAL_LQR_STATES", 0)
+    monkeypatch.setattr(lqr_modal, "BRACKET_RTOL", 0.0)     # what check() would refuse
+    J, err = _value()
+    assert err > 0 and not list(store.glob("lqr-*"))
+    assert _value() == (J, err) and not capsys.readouterr().err
+
+
 def test_an_unwritable_store_costs_nothing(tmp_path, monkeypatch, capsys):
     blocker = tmp_path / "file"
     blocker.write_text("not a folder")

@@ -18,15 +18,21 @@ ends with (:func:`check`), which cost no Riccati solve:
   and the error bound from the CARE residual of ``S`` must meet its tolerance);
 * a modal bracket's ``S`` by :func:`~fsf_opt.realised.lqr_modal.bracket_of` (the
   Riccati-residual bracket holds for any symmetric ``S``; it must be as narrow as
-  :data:`~fsf_opt.realised.lqr_modal.BRACKET_RTOL`).
+  :data:`~fsf_opt.realised.lqr_modal.BRACKET_RTOL`, and a wider one, which a bracket
+  that retained every mode can end with, is not stored).
 
 A planted ``S`` can therefore only pass if it is itself a solution within the computed
-error bound, and the stored scalars must agree with the recomputed ones within that
-bound.  An entry that is absent, not a regular file, larger than the size it must have,
+error bound (at most :data:`~fsf_opt.realised.performance.INDEX_RTOL`, or
+:data:`~fsf_opt.realised.lqr_modal.BRACKET_RTOL`, relative): it can move a reported
+``J_lqr`` by no more than the ``J_lqr_error`` reported with it, and the stored scalars must
+agree with the recomputed ones within that bound.
+
+An entry that is not a regular file, larger than the size it must have,
 not parseable (any depth), of the wrong types (a ``J_lqr`` must be a finite positive
 JSON float: no string, boolean, integer, NaN) or failing the check is recomputed and
 rewritten; a folder that cannot be read or written never costs the result.  Either way
-one warning line goes to stderr, once per process.
+one warning line goes to stderr, at most once per process for reading and once for
+writing.
 
 The folder is ``$FSF_OPT_CACHE`` if set (an empty value or ``off`` turns the store off),
 else ``$XDG_CACHE_HOME/fsf-opt``, else ``~/.cache/fsf-opt``.  Files are written
@@ -232,11 +238,14 @@ def remember(key: str, cost, meta: dict | None = None) -> None:
     per process, and nothing else)."""
     from fsf_opt._errors import InputError
     from fsf_opt._io import write_atomic, write_json
+    from fsf_opt.realised.lqr_modal import BRACKET_RTOL
 
     paths = _paths(key)
     J, J_error = float(cost.J), float(cost.J_error)
     if paths is None or not (math.isfinite(J) and math.isfinite(J_error)):
         return
+    if cost.bracket is not None and not J_error <= BRACKET_RTOL * J:
+        return      # a bracket :func:`check` would refuse: recomputed every run instead
     buf = io.BytesIO()
     np.save(buf, np.ascontiguousarray(cost.S, dtype=np.float64), allow_pickle=False)
     entry = {**(meta or {}), "key": key, "kind": "care" if cost.bracket is None else "bracket",
