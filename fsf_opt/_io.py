@@ -44,10 +44,12 @@ ARTEFACTS: dict[str, tuple[str, ...]] = {
 }
 #: What a new set of a command makes stale in its folder: a new design invalidates the
 #: certificate and the controller made from the old one (``certify`` and ``implement``
-#: write next to the design by default); a bench's response plots are its own
-#: (:func:`stale_names`: those an older ``bench.json`` names and the new set lacks).
+#: write next to the design by default); a controller without ``--plot`` the plot of an
+#: older one; a bench's response plots are its own (:func:`stale_names`: those an older
+#: ``bench.json`` names and the new set lacks).
 STALE_AFTER: dict[str, tuple[str, ...]] = {
     "design": ARTEFACTS["certify"] + ARTEFACTS["implement"],
+    "implement": ("responses.png",),
     "bench": ("responses_*.png",),
 }
 #: Largest earlier ``bench.json`` read to find the response plots it wrote.

@@ -39,6 +39,13 @@ def test_a_new_design_removes_the_old_certificate_and_controller(tmp_path):
     assert all(n in line.split("removed stale")[1] for n in CERTIFICATE + CONTROLLER)
 
 
+def test_a_controller_without_its_plot_removes_the_old_plot(tmp_path):
+    _fill(tmp_path, CONTROLLER)
+    assert stale_names(tmp_path, "implement", {"controller.h": "", "controller.json": ""}) \
+        == ["responses.png"]
+    assert stale_names(tmp_path, "implement", dict.fromkeys(CONTROLLER, "")) == []
+
+
 def test_a_folder_without_an_old_set_removes_nothing(tmp_path):
     files = {"design.json": b"{}"}
     done = write_set(tmp_path / "new", files, stale=stale_names(tmp_path / "new", "design",
