@@ -140,6 +140,19 @@ def test_cli_implement(tmp_path, design, capsys):
     assert (tmp_path / "controller.json").is_file() and (tmp_path / "controller.h").is_file()
 
 
+def test_cli_implement_without_plot_removes_the_older_plot(tmp_path, design, capsys):
+    """A folder holds one set: the responses.png of an earlier `implement --plot` does not
+    stay beside a controller made without it, and the "wrote" line says so."""
+    design.write(tmp_path)
+    (tmp_path / "responses.png").write_bytes(b"an older plot")
+    (tmp_path / "notes.png").write_bytes(b"the user's own file")
+    assert main(["implement", str(tmp_path), "--rate", "1000", "--no-sweep"]) == 0
+    out = capsys.readouterr().out
+    assert not (tmp_path / "responses.png").exists()
+    assert (tmp_path / "notes.png").read_bytes() == b"the user's own file"
+    assert "removed stale responses.png" in out and "controller.h" in out
+
+
 @pytest.mark.parametrize("rate", ["0", "-5", "nan", "1e10"])
 def test_cli_implement_bad_rate(tmp_path, design, capsys, rate):
     design.write(tmp_path)

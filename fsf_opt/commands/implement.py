@@ -64,7 +64,7 @@ def add_arguments(sub) -> None:
 def run_implement(args: argparse.Namespace) -> int:
     """CLI handler (module docstring)."""
     from fsf_opt._errors import InputError
-    from fsf_opt._io import check_output_dir, write_artefacts
+    from fsf_opt._io import check_output_dir, stale_names, write_set
     from fsf_opt.commands._design_file import check_rate_for, read_design
     from fsf_opt.realised.discrete import check_rate
 
@@ -98,8 +98,8 @@ def run_implement(args: argparse.Namespace) -> int:
         with tempfile.TemporaryDirectory() as tmp:  # rendered aside, written with the set
             files["responses.png"] = _plot(problem, design, ctrl, args.delay,
                                            Path(tmp) / "responses.png").read_bytes()
-    written = write_artefacts(out, files).values()
-    print(f"  wrote {', '.join(str(p) for p in written)} "
+    done = write_set(out, files, stale=stale_names(out, "implement", files))
+    print(f"  {done.wrote_line()} "
           f"({time.perf_counter() - t0:.2f} s wall, {time.process_time() - c0:.2f} s CPU)")
     return 0 if cert.certified else 1
 
