@@ -242,3 +242,52 @@ def check_gain(F: object, m: int, p: int, name: str = "F") -> np.ndarray:
     if np.ndim(F) == 0 and m == p == 1:
         F = [[F]]
     return as_matrix(F, name, shape=(m, p))
+
+
+#: Lowest and highest edge of an Oustaloup band, rad/s (the shipped problems use 0.01 to
+#: 1e4; ``band = "auto"`` of the 200-element cantilever reaches 2.9e8).
+MIN_BAND_EDGE, MAX_BAND_EDGE = 1e-6, 1e10
+#: Widest Oustaloup band, in decades.  The filter's poles and zeros span the band, all in
+#: one loop matrix; on two_dof the index ``J`` keeps an error bound up to 10 decades and
+#: loses it at 11 (an honest one-line error), and beyond 12 decades the smallest poles
+#: sit below the float64 resolution (``1e-16``) of the largest.
+MAX_BAND_DECADES = 12.0
+
+
+def check_band(value: object, name: str) -> tuple[float, float]:
+    """Return an Oustaloup band ``(low, high)`` in rad/s, checked.
+
+    Parameters
+    ----------
+    value
+        A pair of real numbers (booleans are refused).
+    name
+        The field or option as the user wrote it (``realisation.band``, ``--band``).
+
+    Raises
+    ------
+    InputError
+        Unless ``MIN_BAND_EDGE <= low < high <= MAX_BAND_EDGE`` and
+        ``log10(high / low) <= MAX_BAND_DECADES``; the message names ``name`` and the fix.
+    """
+    try:
+        if isinstance(value, str | bytes) or len(value) != 2 or any(  # type: ignore[arg-type]
+                isinstance(v, bool) for v in value):  # type: ignore[union-attr]
+            raise TypeError
+        lo, hi = (float(v) for v in value)  # type: ignore[union-attr]
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"`{name}` must be [low, high] in rad/s with 0 < low < high; got "
+                         f"{value!r}") from None
+    if not (np.isfinite(lo) and np.isfinite(hi) and 0 < lo < hi):
+        raise InputError(f"`{name}` must satisfy 0 < low < high (finite rad/s); got "
+                         f"{value!r}")
+    if lo < MIN_BAND_EDGE or hi > MAX_BAND_EDGE:
+        raise InputError(f"`{name}` = [{lo:g}, {hi:g}] rad/s must lie within "
+                         f"[{MIN_BAND_EDGE:g}, {MAX_BAND_EDGE:g}] rad/s; fix: a band around "
+                         "the structure's modes (or auto)")
+    decades = float(np.log10(hi / lo))
+    if decades > MAX_BAND_DECADES:
+        raise InputError(f"`{name}` = [{lo:g}, {hi:g}] rad/s spans {decades:.3g} decades, more "
+                         f"than the {MAX_BAND_DECADES:g} an Oustaloup filter resolves in "
+                         "float64; fix: a narrower band around the modes that matter")
+    return lo, hi

@@ -16,6 +16,7 @@ import numpy as np
 
 from fsf_opt._errors import InputError
 from fsf_opt._validate import check_finite_scalar
+from fsf_opt.model.limits import check_dofs
 from fsf_opt.model.structure import Structure
 
 
@@ -66,7 +67,8 @@ def euler_bernoulli_beam(
     Parameters
     ----------
     elements
-        Number of equal elements (>= 1).
+        Number of equal elements (>= 1; at most ``MAX_DOFS / 2 - 1``,
+        :data:`~fsf_opt.model.limits.MAX_DOFS`).
     length, EI, rhoA
         Beam length, bending stiffness and mass per unit length.
     root_translational, root_rotational
@@ -78,6 +80,8 @@ def euler_bernoulli_beam(
     """
     if not isinstance(elements, int) or isinstance(elements, bool) or elements < 1:
         raise InputError(f"`elements` must be an integer >= 1; got {elements!r}")
+    check_dofs(2 * elements + 2, f"`elements` = {elements} makes {2 * elements + 2} DOFs",
+               error=InputError)
     length = check_finite_scalar(length, "length", positive=True)
     EI = check_finite_scalar(EI, "EI", positive=True)
     rhoA = check_finite_scalar(rhoA, "rhoA", positive=True)
@@ -140,6 +144,7 @@ def spring_mass_chain(
     if count is not None:
         if not isinstance(count, int) or isinstance(count, bool) or count < 1:
             raise InputError(f"`count` must be an integer >= 1; got {count!r}")
+        check_dofs(count, f"`count` = {count} makes {count} DOFs", error=InputError)
         for key, val, size in (("masses", masses, count), ("pads", pads, count)):
             if val is not None and np.ndim(val) != 0 and np.size(val) != size:
                 raise InputError(f"`{key}` must be one number or a list of `count` = {count} "
@@ -154,6 +159,7 @@ def spring_mass_chain(
     if m.ndim != 1 or m.size < 1 or not np.all(np.isfinite(m)) or np.any(m <= 0):
         raise InputError("`masses` must be a non-empty list of positive numbers")
     N = m.size
+    check_dofs(N, f"`masses` lists {N} masses (DOFs)", error=InputError)
     k = np.array(springs, dtype=float)
     if k.ndim != 1 or k.size not in (N - 1, N, N + 1) or not np.all(np.isfinite(k)) \
             or np.any(k < 0):

@@ -13,9 +13,14 @@ Formats, chosen by the extension: Matrix Market ``.mtx``, ``.mm`` (also ``.gz``,
 The ``variable`` of a ``.mat`` or ``.npz`` file defaults to the field name
 (``"M"``, ``"K_V"``, ...), or to the only variable the file holds.
 
-``dof_labels`` and ``actuator_labels`` are a list, a file with one label per line
-(``{file = "labels.txt"}`` or a path string; blank lines and ``#`` comments are
-skipped) or a pattern with the 1-based index ``{i}``, e.g. ``"node{i}"``.
+``dof_labels`` and ``actuator_labels`` are a list, a file or a ``{i}`` pattern
+(:mod:`fsf_opt.model.labels`).
+
+Before a file's entries are read its header is checked
+(:mod:`fsf_opt.model.matrix_headers`): every declared dimension at most
+:data:`~fsf_opt.model.limits.MAX_DOFS`, the shape agreeing with ``M``'s DOFs, no
+``pattern`` file; after reading, no duplicate coordinate entries (they would be summed
+silently) and every entry within :data:`~fsf_opt.model.limits.MAX_ENTRY`.
 
 Files are read sparse (CSR) and validated with sparse operations (shapes,
 finite entries, symmetry ``max|A - A^T|``, positive definiteness of ``M`` from a
@@ -34,6 +39,9 @@ import numpy as np
 import scipy.sparse as sp
 
 from fsf_opt._errors import ProblemFileError
+from fsf_opt.model.labels import read_labels
+from fsf_opt.model.limits import check_entries, resolve_path
+from fsf_opt.model.matrix_headers import SPARSE_NPZ_KEYS, check_declared, declared_shape, pick
 
 MATRIX_FIELDS = ("M", "K", "D", "C", "K_V")
 LABEL_FIELDS = ("dof_labels", "actuator_labels")
@@ -42,7 +50,8 @@ SYMMETRY_RTOL = 1e-10
 FORMATS = {".mtx": "mm", ".mm": "mm", ".mtx.gz": "mm", ".mm.gz": "mm", ".mtx.bz2": "mm",
            ".mm.bz2": "mm", ".rb": "hb", ".hb": "hb", ".rua": "hb", ".rsa": "hb",
            ".mat": "mat", ".npz": "npz", ".npy": "npy"}
-_SPARSE_NPZ_KEYS = {"format", "shape", "data", "indices", "indptr"}
+__all__ = ["check_model", "check_symmetric", "count_nonpositive_eigenvalues", "read_labels",
+           "read_matrix", "resolve_structure_files", "uses_files"]
 
 
 def uses_files(sec: dict) -> bool:
@@ -79,9 +88,10 @@ def resolve_structure_files(sec: dict, base_dir: str | Path) -> dict:
     base = Path(base_dir)
     mats: dict[str, Any] = {}
     where: dict[str, str] = {}
-    for key in MATRIX_FIELDS:
+    for key in MATRIX_FIELDS:  # M first: its DOFs are checked against the others' headers
         if key in sec:
-            mats[key], where[key] = read_matrix(sec[key], key, base)
+            mats[key], where[key] = read_matrix(sec[key], key, base,
+                                                n_dof=mats["M"].shape[0] if "M" in mats else None)
     check_model(mats, where)
     out = dict(sec)
     for key, A in mats.items():
@@ -112,17 +122,6 @@ def _file_spec(spec: Any, key: str) -> tuple[str, str | None]:
     return spec["file"], var
 
 
-def _path(name: str, key: str, base: Path) -> Path:
-    p = Path(name).expanduser()
-    p = p if p.is_absolute() else base / p
-    if not p.exists():
-        raise ProblemFileError(f"{_field(key)}: file {name!r} not found (looked for {p}); fix: "
-                               "give a path relative to the problem file's directory")
-    if not p.is_file():
-        raise ProblemFileError(f"{_field(key)}: {name!r} is not a file ({p})")
-    return p
-
-
 def _format(p: Path, key: str) -> str:
     low = p.name.lower()
     for suffix in sorted(FORMATS, key=len, reverse=True):
@@ -132,8 +131,12 @@ def _format(p: Path, key: str) -> str:
                            f"{', '.join(FORMATS)}")
 
 
-def read_matrix(spec: Any, key: str, base_dir: str | Path) -> tuple[Any, str]:
+def read_matrix(spec: Any, key: str, base_dir: str | Path, *,
+                n_dof: int | None = None) -> tuple[Any, str]:
     """Read one matrix field: inline rows, a path or ``{file, variable}``.
+
+    A file's declared shape is checked from its header before its entries are read
+    (:func:`~fsf_opt.model.matrix_headers.check_declared`, against ``n_dof`` if given).
 
     Returns
     -------
@@ -147,20 +150,27 @@ def read_matrix(spec: Any, key: str, base_dir: str | Path) -> tuple[Any, str]:
     if not isinstance(spec, str | dict):
         try:
             A = np.array(spec, dtype=float)
-        except (TypeError, ValueError):
+        except (TypeError, ValueError, OverflowError):
             raise ProblemFileError(f"{_field(key)} must be a matrix of numbers (list of rows), "
                                    "a file path or {file = \"...\", variable = \"...\"}") from None
+        check_declared(A.shape, key, _field(key), n_dof)
         return _as_2d(A, key, "inline"), "inline"
     name, var = _file_spec(spec, key)
-    p = _path(name, key, Path(base_dir))
+    p = resolve_path(name, _field(key), Path(base_dir))
     fmt = _format(p, key)
     if var is not None and fmt not in ("mat", "npz"):
         raise ProblemFileError(f"{_field(key, name)}: `variable` applies to .mat and .npz files "
                                "only; fix: drop it")
     try:
+        check_declared(declared_shape(fmt, p, var or key, var is not None), key,
+                       _field(key, name), n_dof)
         A = _READERS[fmt](p, var or key, var is not None)
+        if sp.issparse(A):
+            _check_duplicates(A)
     except ProblemFileError as exc:
-        raise ProblemFileError(f"{_field(key, name)}: {exc}") from None
+        msg = str(exc)
+        raise ProblemFileError(msg if msg.startswith(_field(key, name))
+                               else f"{_field(key, name)}: {msg}") from None
     except PermissionError:
         raise ProblemFileError(f"{_field(key, name)}: permission denied reading {p}; fix: make "
                                "the file readable (chmod a+r)") from None
@@ -173,6 +183,23 @@ def read_matrix(spec: Any, key: str, base_dir: str | Path) -> tuple[Any, str]:
                                f"({type(exc).__name__}: {msg}); fix: check the file or its "
                                "extension") from None
     return _as_2d(A, key, name), name
+
+
+def _check_duplicates(A: Any) -> None:
+    """Refuse a sparse matrix that stores a position twice (converting it would sum the
+    entries without a word)."""
+    coo = A.tocoo() if hasattr(A, "tocoo") else sp.coo_array(A)
+    if coo.nnz < 2:
+        return
+    keys = np.asarray(coo.row, dtype=np.int64) * A.shape[1] + np.asarray(coo.col, np.int64)
+    order = np.argsort(keys, kind="stable")
+    same = np.flatnonzero(np.diff(keys[order]) == 0)
+    if same.size:
+        k = order[same[0]]
+        i, j = int(coo.row[k]) + 1, int(coo.col[k]) + 1
+        raise ProblemFileError(f"the entry at (row {i}, column {j}) is given twice (it would "
+                               "be summed); fix: store each position once (in a symmetric "
+                               "file, one triangle only)")
 
 
 def _as_2d(A: Any, key: str, where: str) -> Any:
@@ -222,34 +249,20 @@ def _read_hb(p: Path, var: str, explicit: bool) -> Any:
     return A
 
 
-def _pick(keys: list[str], var: str, explicit: bool, what: str) -> str:
-    if var in keys:
-        return var
-    if not explicit and len(keys) == 1:
-        return keys[0]
-    held = ", ".join(keys) or "nothing"
-    raise ProblemFileError(f"unknown variable {var!r} in the {what} (it holds: {held}); fix: "
-                           "{file = \"...\", variable = \"NAME\"}")
-
-
 def _read_mat(p: Path, var: str, explicit: bool) -> Any:
     import scipy.io
 
-    try:
-        data = scipy.io.loadmat(p)
-    except NotImplementedError:
-        raise ProblemFileError("MATLAB v7.3 (HDF5) files are not supported; fix: save with "
-                               "save(..., '-v7')") from None
-    keys = [k for k in data if not k.startswith("__")]
-    return data[_pick(keys, var, explicit, ".mat file")]
+    keys = [name for name, _, _ in scipy.io.whosmat(p) if not name.startswith("__")]
+    name = pick(keys, var, explicit, ".mat file")
+    return scipy.io.loadmat(p, variable_names=[name])[name]
 
 
 def _read_npz(p: Path, var: str, explicit: bool) -> Any:
     with np.load(p, allow_pickle=False) as z:
         keys = list(z.files)
-        if _SPARSE_NPZ_KEYS <= set(keys) and var not in keys:
+        if SPARSE_NPZ_KEYS <= set(keys) and var not in keys:
             return sp.load_npz(p)
-        return z[_pick(keys, var, explicit, ".npz archive")]
+        return z[pick(keys, var, explicit, ".npz archive")]
 
 
 def _read_npy(p: Path, var: str, explicit: bool) -> Any:
@@ -329,6 +342,7 @@ def check_model(mats: dict[str, Any], where: dict[str, str]) -> None:
             raise ProblemFileError(f"missing field `structure.{key}`")
     for key, A in mats.items():
         _check_finite(A, key, where[key])
+        check_entries(A, _field(key, where[key]))
     n, n2 = mats["M"].shape
     if n != n2 or n == 0:
         raise ProblemFileError(f"{_field('M', where['M'])} must be square with at least one DOF; "
@@ -350,56 +364,3 @@ def check_model(mats: dict[str, Any], where: dict[str, str]) -> None:
         raise ProblemFileError(f"{_field('M', where['M'])} must be positive definite; {bad} of "
                                f"its {n} eigenvalues are <= 0; fix: check the mass matrix "
                                "(units, missing rotary inertia, constrained DOFs left in)")
-
-
-def read_labels(spec: Any, key: str, base_dir: str | Path, count: int | None) -> list[str]:
-    """Labels from a list, a file (one per line) or a ``{i}`` pattern (1-based).
-
-    Parameters
-    ----------
-    spec
-        The TOML value: list, ``{file = "..."}``, a path string, or a pattern string
-        containing ``{i}``.
-    key
-        ``"dof_labels"`` or ``"actuator_labels"`` (for messages).
-    base_dir
-        Directory of the problem file.
-    count
-        The number of labels required (DOFs or actuators), if known.
-    """
-    if isinstance(spec, list):
-        labels = [str(x) for x in spec]
-        where = ""
-    elif isinstance(spec, str) and "{i" in spec:
-        if count is None:
-            raise ProblemFileError(f"{_field(key)}: a pattern needs the matrices to count from")
-        try:
-            labels = [spec.format(i=i + 1) for i in range(count)]
-        except (KeyError, IndexError, ValueError) as exc:
-            raise ProblemFileError(f"{_field(key)}: bad pattern {spec!r} ({exc}); fix: use "
-                                   "{i} (1-based index) only, e.g. \"node{i}\"") from None
-        where = ""
-    elif isinstance(spec, str | dict):
-        if isinstance(spec, dict) and set(spec) != {"file"}:
-            raise ProblemFileError(f"{_field(key)} must be a list, {{file = \"labels.txt\"}} or "
-                                   f"a pattern such as \"w{{i}}\"; got the keys {sorted(spec)}")
-        where = spec if isinstance(spec, str) else str(spec["file"])
-        p = _path(where, key, Path(base_dir))
-        try:
-            text = p.read_text(encoding="utf-8")
-        except PermissionError:
-            raise ProblemFileError(f"{_field(key, where)}: permission denied reading {p}; fix: "
-                                   "make the file readable (chmod a+r)") from None
-        except UnicodeDecodeError:
-            raise ProblemFileError(f"{_field(key, where)}: not a UTF-8 text file; fix: one label "
-                                   "per line") from None
-        labels = [ln.strip() for ln in text.splitlines()]
-        labels = [ln for ln in labels if ln and not ln.startswith("#")]
-    else:
-        raise ProblemFileError(f"{_field(key)} must be a list, {{file = \"labels.txt\"}} or a "
-                               f"pattern such as \"w{{i}}\"; got {spec!r}")
-    if count is not None and len(labels) != count:
-        what = "DOFs" if key == "dof_labels" else "actuators (columns of `D`)"
-        raise ProblemFileError(f"{_field(key, where)} has {len(labels)} labels but the model has "
-                               f"{count} {what}; fix: give exactly one label per line/entry")
-    return labels

@@ -51,8 +51,10 @@ from typing import Any
 import numpy as np
 
 from fsf_opt._errors import FsfError, InputError, ProblemFileError
+from fsf_opt._validate import check_band
 from fsf_opt.model import problem_sections as ps
 from fsf_opt.model.calibration import Calibration, calibrate_cached
+from fsf_opt.model.limits import MAX_PROBLEM_FILE_BYTES, check_file_size
 from fsf_opt.model.matrix_files import resolve_structure_files
 from fsf_opt.model.problem_sections import CALIBRATE, with_modal_damping
 from fsf_opt.model.rolloff import parse_rolloff
@@ -138,7 +140,9 @@ def find_problem(name_or_path: str) -> Path:
 
 
 def read_toml(path: Path) -> dict:
-    """Parse a TOML file (a UTF-8 byte-order mark is allowed)."""
+    """Parse a TOML file (a UTF-8 byte-order mark is allowed) of at most
+    :data:`~fsf_opt.model.limits.MAX_PROBLEM_FILE_BYTES` bytes, a regular file."""
+    check_file_size(path, MAX_PROBLEM_FILE_BYTES, f"problem file {path.name!r}")
     try:
         return tomllib.loads(path.read_bytes().decode("utf-8-sig"))
     except OSError as exc:
@@ -146,6 +150,9 @@ def read_toml(path: Path) -> dict:
                                f"{exc.strerror or exc}") from None
     except (tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ProblemFileError(f"{path.name}: malformed TOML ({exc})") from None
+    except RecursionError:
+        raise ProblemFileError(f"{path.name}: malformed TOML (arrays or tables nested too "
+                               "deeply); fix: a problem file nests a few levels") from None
 
 
 def load_problem(name_or_path: str) -> Problem:
@@ -282,12 +289,14 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
     base = _baseline(ps.section(data, "baseline"), structure, n)
     rsec = ps.section(data, "realisation")
     band = rsec.get("band", [0.1, 100.0])
+    where = "realisation.band"
     if band == "auto":  # a decade below the first to a decade above the highest FE mode
-        band = list(ps.covering_band(structure))
+        band, where = list(ps.covering_band(structure)), 'realisation.band = "auto"'
     if (not isinstance(band, list) or len(band) != 2
-            or not all(isinstance(b, int | float) for b in band) or not 0 < band[0] < band[1]):
+            or not all(isinstance(b, int | float) and not isinstance(b, bool) for b in band)):
         raise InputError(f"`realisation.band` must be [low, high] rad/s with 0 < low < high, "
                          f"or \"auto\"; got {band!r}")
+    band = check_band(band, where)
     ssec = ps.section(data, "structure", required=True)
     unc = parse_uncertainty(data.get("uncertainty"), kind=ssec.get("kind", "matrices"),
                             ssec=ssec, structure=structure, zeta0=zeta, data=data, path=path,
@@ -298,7 +307,7 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
     return Problem(name=str(data.get("name", name)), title=str(data.get("title", name)),
                    structure=structure, n=n, Q=Q, R=R, X0_spec=x0, damping_ratio=zeta,
                    candidates=cand, orders=orders, budget=budget, baseline=base,
-                   band=(float(band[0]), float(band[1])),
+                   band=band,
                    sections=ps.sections(rsec.get("sections", 9)),
                    rolloff=parse_rolloff(rsec.get("rolloff")),
                    calibration=calib, source=str(data.get("source", "")), path=path,

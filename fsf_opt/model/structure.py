@@ -4,7 +4,10 @@ A :class:`Structure` is the first stage of the pipeline
 ``Structure -> FractionalSystem -> Design -> Certificate``.  It is validated at
 construction: ``M`` symmetric positive definite, ``K`` symmetric positive
 semidefinite, ``C`` and ``K_V`` symmetric positive semidefinite, the actuator
-map ``D`` of shape ``(N, m)``, unique DOF labels.
+map ``D`` of shape ``(N, m)``, unique DOF labels; at most
+:data:`~fsf_opt.model.limits.MAX_DOFS` DOFs and actuators, entries within
+:data:`~fsf_opt.model.limits.MAX_ENTRY`, labels within
+:data:`~fsf_opt.model.limits.MAX_LABEL_LENGTH` characters.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ from fsf_opt._validate import (
     check_square,
     check_symmetric,
 )
+from fsf_opt.model.labels import check_label_lengths
+from fsf_opt.model.limits import check_dofs, check_entries
 from fsf_opt.model.orders import parse_order
 
 
@@ -66,9 +71,13 @@ class Structure:
         N = check_square(M, "M")
         if N == 0:
             raise InputError("`M` must have at least one DOF")
+        check_dofs(N, f"`M` has {N} rows", error=InputError)
+        check_entries(M, "`M`", error=InputError)
         M = check_symmetric(M, "M")
         check_positive_definite(M, "M")
-        K = check_symmetric(as_matrix(self.K, "K", shape=(N, N)), "K")
+        K = as_matrix(self.K, "K", shape=(N, N))
+        check_entries(K, "`K`", error=InputError)
+        K = check_symmetric(K, "K")
         check_positive_semidefinite(K, "K")
         D = np.array(self.D, dtype=float)
         if D.ndim == 1:
@@ -76,7 +85,10 @@ class Structure:
         D = as_matrix(D, "D")
         if D.shape[0] != N or D.shape[1] < 1:
             raise InputError(f"`D` must have shape (N, m) = ({N}, m >= 1); got {D.shape}")
+        check_dofs(D.shape[1], f"`D` has {D.shape[1]} columns (actuators)", error=InputError)
+        check_entries(D, "`D`", error=InputError)
         C = np.zeros((N, N)) if self.C is None else as_matrix(self.C, "C", shape=(N, N))
+        check_entries(C, "`C`", error=InputError)
         C = check_symmetric(C, "C")
         check_positive_semidefinite(C, "C")
         if (self.K_V is None) != (self.b is None):
@@ -84,7 +96,9 @@ class Structure:
         K_V = None
         b = None
         if self.K_V is not None:
-            K_V = check_symmetric(as_matrix(self.K_V, "K_V", shape=(N, N)), "K_V")
+            K_V = as_matrix(self.K_V, "K_V", shape=(N, N))
+            check_entries(K_V, "`K_V`", error=InputError)
+            K_V = check_symmetric(K_V, "K_V")
             check_positive_semidefinite(K_V, "K_V")
             b = parse_order(self.b, name="b")
             if not 0 < b < 2:
@@ -92,6 +106,7 @@ class Structure:
         labels = tuple(str(x) for x in self.dof_labels) or tuple(f"w{i + 1}" for i in range(N))
         if len(labels) != N:
             raise InputError(f"`dof_labels` must have {N} entries; got {len(labels)}")
+        check_label_lengths(labels, "`dof_labels`", error=InputError)
         if len(set(labels)) != N:
             dup = sorted({x for x in labels if labels.count(x) > 1})
             raise InputError(f"`dof_labels` must be unique; repeated: {dup}")
@@ -99,6 +114,7 @@ class Structure:
         act = tuple(str(x) for x in self.actuator_labels) or tuple(f"u{j + 1}" for j in range(m))
         if len(act) != m:
             raise InputError(f"`actuator_labels` must have {m} entries; got {len(act)}")
+        check_label_lengths(act, "`actuator_labels`", error=InputError)
         for attr, val in (("M", M), ("K", K), ("D", D), ("C", C), ("K_V", K_V), ("b", b),
                           ("dof_labels", labels), ("actuator_labels", act)):
             if isinstance(val, np.ndarray):

@@ -35,6 +35,7 @@ calibrated values: the box is around them, they are not re-calibrated.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field, replace
 from typing import Any
 
@@ -42,6 +43,7 @@ import numpy as np
 
 from fsf_opt._errors import ProblemFileError
 from fsf_opt.model.builders import beam_element_matrices, spring_mass_chain
+from fsf_opt.model.limits import MAX_BOX_ENTRIES, MAX_DOFS
 from fsf_opt.model.structure import Structure
 
 #: Parameter names by ``structure.kind``.
@@ -155,20 +157,42 @@ def _width(value: Any, where: str) -> tuple[float, float]:
 
 
 def _components(kind: str, name: str, ssec: dict, s: Structure, calibrated: dict
-                ) -> list[tuple[str, str, np.ndarray]]:
-    """``[(label, matrix, nominal contribution)]`` of a parameter (see module docstring)."""
+                ) -> Iterator[tuple[str, str, np.ndarray]]:
+    """``(label, matrix, nominal contribution)`` of a parameter, one at a time (see module
+    docstring): a parameter on the sum of its components never holds them all."""
     N = s.n_dof
     if kind == "matrices":
         mat = {"M": s.M, "K": s.K, "K_V": s.K_V}[name]
         if mat is None:
             raise ProblemFileError(f"`uncertainty.{name}`: the structure has no {name}")
-        return [(name, {"K_V": "KV"}.get(name, name), np.array(mat))]
+        return iter([(name, {"K_V": "KV"}.get(name, name), np.array(mat))])
     if kind == "beam":
         return _beam_components(name, ssec, s, calibrated)
     return _chain_components(name, ssec, s, N)
 
 
-def _beam_components(name: str, ssec: dict, s: Structure, cal: dict) -> list:
+def _count(kind: str, name: str, value: Any, ssec: dict, N: int) -> int:
+    """How many parameters ``name`` makes: one, or (``{each = w}``) one per component."""
+    if not isinstance(value, dict):
+        return 1
+    if kind == "beam" and name in ("EI", "rhoA"):
+        return int(ssec["elements"])
+    return N + 1 if kind == "chain" else 1
+
+
+def _check_box_size(sec: dict, kind: str, ssec: dict, N: int) -> None:
+    """Raise before building the box if its derivative matrices would exceed
+    :data:`MAX_BOX_ENTRIES` numbers."""
+    count = sum(_count(kind, name, sec[name], ssec, N) for name in NAMES[kind] if name in sec)
+    count += "damping_ratio" in sec
+    if count * N * N > MAX_BOX_ENTRIES:
+        raise ProblemFileError(f"[uncertainty]: {count} parameters on a {N}-DOF model hold "
+                               f"{count} dense {N} x {N} matrices, more than the "
+                               f"{MAX_BOX_ENTRIES:g} numbers fsf-opt takes (MAX_BOX_ENTRIES); "
+                               "fix: fewer `{each = w}` boxes or a smaller model")
+
+
+def _beam_components(name: str, ssec: dict, s: Structure, cal: dict) -> Iterator:
     def val(key: str, default: float = 0.0) -> float:
         v = ssec.get(key, default)
         return float(cal[key] if v == "calibrate" else v)
@@ -188,12 +212,11 @@ def _beam_components(name: str, ssec: dict, s: Structure, cal: dict) -> list:
     if name in ("EI", "rhoA"):
         ke, me = beam_element_matrices(val("E") * val("I"), val("rho") * val("area"),
                                        val("length") / ne)
-        out = []
         for e in range(ne):
             a = np.zeros((nn, nn))
             a[2 * e:2 * e + 4, 2 * e:2 * e + 4] = ke if name == "EI" else me
-            out.append((f"{name}[{e + 1}]", "K" if name == "EI" else "M", cut(a)))
-        return out
+            yield f"{name}[{e + 1}]", "K" if name == "EI" else "M", cut(a)
+        return
     if name.startswith("root_") and clamped:
         raise ProblemFileError(f"`uncertainty.{name}`: the beam is clamped (no root springs)")
     where = {"root_translational": (0, "K"), "root_rotational": (1, "K"),
@@ -202,33 +225,35 @@ def _beam_components(name: str, ssec: dict, s: Structure, cal: dict) -> list:
     if x == 0:
         raise ProblemFileError(f"`uncertainty.{name}`: the structure has no {name} "
                                "(it is 0), so a relative box on it means nothing")
-    return [(name, where[1], unit(where[0], x))]
+    yield name, where[1], unit(where[0], x)
 
 
-def _chain_components(name: str, ssec: dict, s: Structure, N: int) -> list:
+def _chain_components(name: str, ssec: dict, s: Structure, N: int) -> Iterator:
     if name == "masses":
         m = np.diag(s.M)
-        return [(f"masses[{i + 1}]", "M", np.diag(np.eye(N)[i] * m[i])) for i in range(N)]
+        for i in range(N):
+            yield f"masses[{i + 1}]", "M", np.diag(np.eye(N)[i] * m[i])
+        return
     if name == "pads":
         if s.K_V is None:
             raise ProblemFileError("`uncertainty.pads`: the chain has no pads")
         kv = np.diag(s.K_V)
-        return [(f"pads[{i + 1}]", "KV", np.diag(np.eye(N)[i] * kv[i]))
-                for i in range(N) if kv[i] != 0]
+        for i in range(N):
+            if kv[i] != 0:
+                yield f"pads[{i + 1}]", "KV", np.diag(np.eye(N)[i] * kv[i])
+        return
     v = ssec.get("springs")
     k = np.array([v] * (N + 1) if np.ndim(v) == 0 else v, dtype=float)
-    out = []
     for i, ki in enumerate(k):
         if ki == 0:
             continue
         e = np.zeros(k.size)
         e[i] = ki
         Ki = spring_mass_chain(masses=np.ones(N), springs=e).K
-        out.append((f"springs[{i + 1}]", "K", np.array(Ki)))
-    return out
+        yield f"springs[{i + 1}]", "K", np.array(Ki)
 
 
-def _group(name: str, value: Any, comps: list, where: str) -> list[Parameter]:
+def _group(name: str, value: Any, comps: Iterator, where: str) -> list[Parameter]:
     """One parameter per component (``{each = w}``) or one for their sum."""
     each = isinstance(value, dict)
     if each:
@@ -237,7 +262,16 @@ def _group(name: str, value: Any, comps: list, where: str) -> list[Parameter]:
                                    f"element); got {sorted(value)}")
         value = value["each"]
     lo, hi = _width(value, where)
-    groups = comps if each else [(name, comps[0][1], sum(c[2] for c in comps))]
+    if each:
+        groups = list(comps)
+    else:
+        first = next(comps, None)
+        if first is None:
+            return []
+        total = np.array(first[2], dtype=float)
+        for c in comps:
+            total += c[2]
+        groups = [(name, first[1], total)]
     out = []
     for label, kind, mat in groups:
         dm = {"M": None, "K": None, "KV": None}
@@ -292,6 +326,7 @@ def parse_uncertainty(sec: Any, *, kind: str, ssec: dict, structure: Structure,
     if unknown:
         raise ProblemFileError(f"`uncertainty.{sorted(unknown)[0]}` is not a parameter of a "
                                f"{kind!r} structure; known: {', '.join(names + OTHER_KEYS)}")
+    _check_box_size(sec, kind, ssec, structure.n_dof)
     params: list[Parameter] = []
     for name in names:
         if name in sec:
@@ -342,6 +377,10 @@ def _truth_spec(value: Any, kind: str, ssec: dict, s: Structure) -> dict | None:
         if isinstance(ne, bool) or not isinstance(ne, int) or ne < coarse or ne % coarse:
             raise ProblemFileError(f"`{where}.elements` must be a whole multiple of the "
                                    f"{coarse} elements of the model; got {ne!r}")
+        if 2 * ne + 2 > MAX_DOFS:
+            raise ProblemFileError(f"`{where}.elements` = {ne} makes a {2 * ne + 2}-DOF truth "
+                                   f"model, more than the {MAX_DOFS} DOFs fsf-opt takes "
+                                   f"(MAX_DOFS); fix: at most {MAX_DOFS // 2 - 1} elements")
         return {"elements": ne, "factor": ne // coarse}
     if "file" in value and set(value) <= {"file", "labels"}:
         labels = value.get("labels", {})

@@ -35,6 +35,7 @@ from fractions import Fraction
 import numpy as np
 
 from fsf_opt._errors import FsfError, InputError
+from fsf_opt._validate import check_band
 from fsf_opt.model.problem import Problem
 from fsf_opt.model.problem_sections import MAX_SECTIONS
 from fsf_opt.model.rolloff import parse_rolloff
@@ -82,7 +83,8 @@ def parse_band(text: str, problem: Problem | None = None,
     """
     text = str(text).strip()
     if text.lower() == "auto":
-        return "auto" if problem is None else covering_band(problem)
+        return "auto" if problem is None else check_band(covering_band(problem),
+                                                          f"{option} auto")
     parts = [s.strip() for s in text.split(",")]
     try:
         lo, hi = (float(s) for s in parts)
@@ -91,7 +93,7 @@ def parse_band(text: str, problem: Problem | None = None,
                          f"0 < LOW < HIGH), such as 0.1,1e6; got {text!r}") from None
     if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
         raise InputError(f"`{option}` must satisfy 0 < LOW < HIGH (finite rad/s); got {text!r}")
-    return lo, hi
+    return check_band((lo, hi), option)
 
 
 def with_realisation(problem: Problem, band=None, sections: int | None = None,
