@@ -286,7 +286,7 @@ def check_band(value: object, name: str) -> tuple[float, float]:
                          f"[{MIN_BAND_EDGE:g}, {MAX_BAND_EDGE:g}] rad/s; fix: a band around "
                          "the structure's modes (or auto)")
     decades = float(np.log10(hi / lo))
-    if decades > MAX_BAND_DECADES:
+    if decades > MAX_BAND_DECADES * (1 + 1e-12):  # rounding of a band of exactly 12
         raise InputError(f"`{name}` = [{lo:g}, {hi:g}] rad/s spans {decades:.3g} decades, more "
                          f"than the {MAX_BAND_DECADES:g} an Oustaloup filter resolves in "
                          "float64; fix: a narrower band around the modes that matter")
