@@ -313,3 +313,24 @@ def test_oversized_problem_file_is_refused_unread(tmp_path, capsys):
 def test_deeply_nested_toml_is_one_line(tmp_path, capsys):
     (tmp_path / "deep.toml").write_text("a = " + "[" * 100_000 + "]" * 100_000 + "\n")
     _refused(tmp_path, capsys, tmp_path / "deep.toml", "deep.toml", "nested too deeply")
+
+
+# -- physical values that overflow in use ------------------------------------------------
+
+@pytest.mark.parametrize("name, old, new, needles", [
+    ("abe_beam", "length = 70.75", "length = 1e-200", ("`structure.length`", "MAX_ENTRY")),
+    ("abe_beam", "rho = 2.591e-4", "rho = 1e308", ("`structure.rho`", "MAX_ENTRY")),
+    ("abe_beam", "targets = [12.355, 147.24]", "targets = [1e300, 1e301]",
+     ("`calibration.targets`", "1e+10")),
+    ("two_dof", "R = 100.0 ", "R = 1e-308 ", ("`weights.R`", "1e-150")),
+    ("two_dof", "R = 100.0 ", "R = 1e308 ", ("`weights.R`", "1e+150")),
+    ("two_dof", 'Q = "blkdiag(K, M)"', "Q = [[1e308, 0, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], "
+     "[0, 0, 0, 1]]", ("`weights.Q`", "MAX_ENTRY")),
+    ("chain_robust", "masses = 1.0", "masses = 1e-308", ("`weights.damping_ratio`",
+                                                        "modes of the structure")),
+])
+def test_values_that_overflow_in_use_are_refused(tmp_path, capsys, name, old, new, needles):
+    text = shipped_problems()[name].read_text()
+    assert old in text
+    (tmp_path / "v.toml").write_text(text.replace(old, new, 1))
+    _refused(tmp_path, capsys, tmp_path / "v.toml", "v.toml", *needles)

@@ -16,7 +16,7 @@ import numpy as np
 
 from fsf_opt._errors import InputError
 from fsf_opt._validate import check_finite_scalar
-from fsf_opt.model.limits import check_dofs
+from fsf_opt.model.limits import MAX_ENTRY, check_dofs
 from fsf_opt.model.structure import Structure
 
 
@@ -41,6 +41,21 @@ def beam_element_matrices(EI: float, rhoA: float, le: float) -> tuple[np.ndarray
         [-13 * L, -3 * L**2, -22 * L, 4 * L**2],
     ])
     return k, m
+
+
+def _element_matrices(EI: float, rhoA: float, le: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`beam_element_matrices`, refused (naming the beam's fields) unless every entry
+    is finite and within :data:`~fsf_opt.model.limits.MAX_ENTRY`."""
+    with np.errstate(all="ignore"):  # a tiny element length overflows EI / le^3 to inf
+        ke, me = beam_element_matrices(np.float64(EI), np.float64(rhoA), np.float64(le))
+    for mat, what in ((ke, "stiffness (`E`, `I`"), (me, "mass (`rho`, `area`")):
+        top = float(np.max(np.abs(mat)))
+        if not top <= MAX_ENTRY:
+            size = f"of {top:.3g}" if np.isfinite(top) else "that overflow"
+            raise InputError(f"the beam's element {what}, `length`, `elements`) has entries "
+                             f"{size}, beyond the {MAX_ENTRY:g} fsf-opt takes (MAX_ENTRY); "
+                             "fix: check the units")
+    return ke, me
 
 
 def euler_bernoulli_beam(
@@ -93,7 +108,7 @@ def euler_bernoulli_beam(
     ndof = 2 * nn
     K = np.zeros((ndof, ndof))
     M = np.zeros((ndof, ndof))
-    ke, me = beam_element_matrices(EI, rhoA, length / elements)
+    ke, me = _element_matrices(EI, rhoA, length / elements)
     for e in range(elements):
         sl = slice(2 * e, 2 * e + 4)
         K[sl, sl] += ke

@@ -17,6 +17,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from fsf_opt._errors import InputError, SolverError
+from fsf_opt._validate import MAX_BAND_EDGE, MIN_BAND_EDGE
 from fsf_opt.model.structure import Structure
 
 
@@ -88,6 +89,9 @@ def calibrate(
     tgt = np.array(targets, dtype=float)
     if tgt.ndim != 1 or tgt.size == 0 or not np.all(np.isfinite(tgt)) or np.any(tgt <= 0):
         raise InputError("`targets` must be a non-empty list of positive frequencies (rad/s)")
+    if np.any(tgt < MIN_BAND_EDGE) or np.any(tgt > MAX_BAND_EDGE):
+        raise InputError(f"`targets` must lie within [{MIN_BAND_EDGE:g}, {MAX_BAND_EDGE:g}] "
+                         f"rad/s (the Oustaloup band edges); got {tgt.tolist()}")
     if len(names) == 0 or len(names) > tgt.size:
         raise InputError(f"`names` must list 1..{tgt.size} parameters (one per target at most); "
                          f"got {len(names)}")
@@ -113,7 +117,9 @@ def calibrate(
     best = None
     for x0 in starts:
         try:
-            sol = least_squares(residual, x0, method="lm", xtol=1e-15, ftol=1e-15, gtol=1e-15)
+            with np.errstate(all="ignore"):  # a start far off overflows exp(logk)
+                sol = least_squares(residual, x0, method="lm", xtol=1e-15, ftol=1e-15,
+                                    gtol=1e-15)
         except (ValueError, np.linalg.LinAlgError):
             continue
         err = float(np.max(np.abs(np.expm1(sol.fun))))

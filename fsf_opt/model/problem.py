@@ -41,6 +41,7 @@ and validated by :mod:`fsf_opt.model.problem_sections`.
 
 from __future__ import annotations
 
+import re
 import string
 import sys
 from dataclasses import dataclass, field
@@ -332,9 +333,12 @@ def _structure(data: dict, base_dir: Path) -> tuple[Structure, Calibration | Non
                                "`calibration.targets` is missing")
     # every other field is checked (and named) before the solver runs
     ps.build_structure(ssec, dict.fromkeys(to_calibrate, 1.0))
-    calib = calibrate_cached(ssec, lambda p: ps.build_structure(ssec, p), names=to_calibrate,
-                             targets=csec["targets"], initial=csec.get("initial"),
-                             rtol=float(csec.get("rtol", 1e-9)))
+    try:
+        calib = calibrate_cached(ssec, lambda p: ps.build_structure(ssec, p),
+                                 names=to_calibrate, targets=csec["targets"],
+                                 initial=csec.get("initial"), rtol=float(csec.get("rtol", 1e-9)))
+    except InputError as exc:  # name the fields as the file does
+        raise type(exc)(re.sub(r"`(targets|initial)`", r"`calibration.\1`", str(exc))) from None
     return calib.structure, calib
 
 

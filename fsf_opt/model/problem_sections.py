@@ -18,6 +18,7 @@ import numpy as np
 
 from fsf_opt._errors import InputError, ProblemFileError
 from fsf_opt.model.builders import euler_bernoulli_beam, spring_mass_chain
+from fsf_opt.model.limits import MAX_ENTRY, check_entries
 from fsf_opt.model.orders import MAX_DENOMINATOR, format_order, parse_order
 from fsf_opt.model.structure import Structure
 
@@ -196,7 +197,12 @@ def covering_band(structure: Structure, decades: float = 1.0,
                   field: str = "realisation.band") -> tuple[float, float]:
     """``band = "auto"``: from ``decades`` below the first to ``decades`` above the highest
     natural frequency with ``omega > 0`` (rigid-body modes left out), rad/s."""
-    omega = structure.natural_frequencies()
+    try:
+        omega = structure.natural_frequencies()
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise InputError(_no_modes(f"{field} = auto", exc)) from None
+    if not np.all(np.isfinite(omega)):
+        raise InputError(_no_modes(f"{field} = auto", "non-finite frequencies"))
     top = float(np.max(omega)) if omega.size else 0.0
     pos = omega[omega > 1e-9 * top] if top > 0 else omega[:0]
     if pos.size == 0:
@@ -225,6 +231,7 @@ def weights(sec: dict, s: Structure) -> tuple[np.ndarray, np.ndarray]:
         Q = matrix(sec, "Q", "weights")
         if Q.shape != (2 * N, 2 * N):
             raise InputError(f"`weights.Q` must be {2 * N}x{2 * N}; got {Q.shape}")
+        check_entries(Q, "`weights.Q`", error=InputError)
     r = sec.get("R", 1.0)
     if isinstance(r, int | float) and not isinstance(r, bool):
         if not np.isfinite(r) or r <= 0:
@@ -234,7 +241,22 @@ def weights(sec: dict, s: Structure) -> tuple[np.ndarray, np.ndarray]:
         R = matrix(sec, "R", "weights")
         if R is None or R.shape != (m, m):
             raise InputError(f"`weights.R` must be a positive number or a {m}x{m} matrix")
+        check_entries(R, "`weights.R`", error=InputError)
+    _check_control_weight(R)
     return Q, R
+
+
+def _check_control_weight(R: np.ndarray) -> None:
+    """``R`` no smaller than ``1 / MAX_ENTRY``: ``R^-1`` then stays within ``MAX_ENTRY``
+    (a CARE with ``B R^-1 B'`` of ``1e308`` overflows)."""
+    if not np.all(np.isfinite(R)) or not R.size:
+        return  # named by the plant's own check
+    top = float(np.max(np.abs(R)))
+    low = float(np.min(np.linalg.eigvalsh(0.5 * (R + R.T)))) if top <= MAX_ENTRY else top
+    if 0 < low < 1 / MAX_ENTRY or top > MAX_ENTRY:
+        raise InputError(f"`weights.R` must lie within [{1 / MAX_ENTRY:g}, {MAX_ENTRY:g}] "
+                         f"(MAX_ENTRY); got {low if top <= MAX_ENTRY else top:g}; fix: rescale "
+                         "`R` (and `Q` with it: the design depends on their ratio only)")
 
 
 def _order_list(values: Any, field_name: str) -> tuple[Fraction, ...]:
@@ -281,11 +303,24 @@ def with_modal_damping(s: Structure, zeta: float) -> Structure:
     modes ``Phi``), the optional ``weights.damping_ratio`` of a problem file."""
     from fsf_opt._linalg import generalized_modes
 
-    lam, phi = generalized_modes(s.K, s.M)
-    om = np.sqrt(np.clip(lam, 0.0, None))
-    Mphi = s.M @ phi
-    C = s.C + (Mphi * (2 * zeta * om)) @ Mphi.T
+    try:
+        lam, phi = generalized_modes(s.K, s.M)
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise InputError(_no_modes("weights.damping_ratio", exc)) from None
+    with np.errstate(all="ignore"):
+        om = np.sqrt(np.clip(lam, 0.0, None))
+        Mphi = s.M @ phi
+        C = s.C + (Mphi * (2 * zeta * om)) @ Mphi.T
+    if not np.all(np.isfinite(C)):
+        raise InputError(_no_modes("weights.damping_ratio", "the damping matrix overflows"))
     return s._evolve(C=0.5 * (C + C.T))  # symmetric PSD by construction
+
+
+def _no_modes(field: str, why: object) -> str:
+    """The message for a structure whose modes cannot be computed in float64."""
+    why = " ".join(str(why).split())[:120]
+    return (f"`{field}`: the modes of the structure cannot be computed ({why}); fix: check "
+            "the units of `M` and `K` (their scales differ by too many orders of magnitude)")
 
 
 def with_name(s: Structure, name: str) -> Structure:
