@@ -9,6 +9,7 @@ and no output folder.  The limits are :mod:`fsf_opt.model.limits` and
 from __future__ import annotations
 
 import os
+import struct
 import zipfile
 from pathlib import Path
 
@@ -107,7 +108,7 @@ def _npy_header_only(path: Path, shape: tuple[int, ...]) -> None:
             f, {"descr": "<f8", "fortran_order": False, "shape": shape})
 
 
-@pytest.mark.parametrize("fmt", ["npy", "npz", "hb", "npz-sparse"])
+@pytest.mark.parametrize("fmt", ["npy", "npz", "hb", "npz-sparse", "mat"])
 def test_other_formats_are_sized_from_their_headers(tmp_path, capsys, fmt):
     n = 10**6
     if fmt == "npy":
@@ -130,6 +131,13 @@ def test_other_formats_are_sized_from_their_headers(tmp_path, capsys, fmt):
                 else:
                     z.writestr(k, v)
         name = "M.npz"
+    elif fmt == "mat":                                          # patch the dims element
+        scipy.io.savemat(tmp_path / "M.mat", {"M": np.eye(2)})
+        raw = (tmp_path / "M.mat").read_bytes()
+        dims = struct.pack("<iiii", 5, 8, 2, 2)                # miINT32, 8 bytes, 2 x 2
+        assert raw.count(dims) == 1
+        (tmp_path / "M.mat").write_bytes(raw.replace(dims, struct.pack("<iiii", 5, 8, n, n)))
+        name = "M.mat"
     else:
         scipy.io.hb_write(tmp_path / "M.rua", sp.csc_array(np.eye(2)))
         lines = (tmp_path / "M.rua").read_text().splitlines(keepends=True)

@@ -90,8 +90,7 @@ def resolve_structure_files(sec: dict, base_dir: str | Path) -> dict:
     where: dict[str, str] = {}
     for key in MATRIX_FIELDS:  # M first: its DOFs are checked against the others' headers
         if key in sec:
-            mats[key], where[key] = read_matrix(sec[key], key, base,
-                                                n_dof=mats["M"].shape[0] if "M" in mats else None)
+            mats[key], where[key] = read_matrix(sec[key], key, base, n_dof=_dofs(mats.get("M")))
     check_model(mats, where)
     out = dict(sec)
     for key, A in mats.items():
@@ -102,6 +101,14 @@ def resolve_structure_files(sec: dict, base_dir: str | Path) -> dict:
         if key in sec:
             out[key] = read_labels(sec[key], key, base, sizes[key])
     return out
+
+
+def _dofs(M: Any) -> int | None:
+    """The DOFs of a square non-empty ``M`` (``None`` otherwise: :func:`check_model` names
+    what is wrong with it)."""
+    if M is None or M.ndim != 2 or M.shape[0] != M.shape[1] or M.shape[0] == 0:
+        return None
+    return M.shape[0]
 
 
 def _field(key: str, where: str = "") -> str:
