@@ -148,6 +148,29 @@ def test_other_formats_are_sized_from_their_headers(tmp_path, capsys, fmt):
              f"`structure.M` ({name})", f"{n} x {n}", "MAX_DOFS")
 
 
+@pytest.mark.parametrize("name", ["M.mtx", "M.mtx.gz", "M.rua"])
+def test_text_matrix_longer_than_its_header_declares_is_refused(tmp_path, capsys, name):
+    """4 GiB after a 2 x 2 header (a sparse file, or 64 MiB behind 1 MB of gzip): the
+    reader stops at MAX_BYTES_PER_ENTRY per declared entry instead of reading it all."""
+    if name == "M.rua":
+        scipy.io.hb_write(tmp_path / name, sp.csc_array(np.eye(2)))
+        head = (tmp_path / name).read_bytes()
+    else:
+        head = (MM + "2 2 2\n1 1 1\n2 2 1\n").encode()
+    if name.endswith(".gz"):
+        import gzip
+
+        with gzip.open(tmp_path / name, "wb") as f:
+            f.write(head)
+            f.write(b"\n" * 64 * 2**20)
+    else:
+        with open(tmp_path / name, "wb") as f:
+            f.write(head)
+            f.truncate(4 * 2**30)
+    _refused(tmp_path, capsys, _problem(tmp_path, {**INLINE, "M": f'"{name}"'}),
+             f"`structure.M` ({name})", "bytes")
+
+
 def test_beam_chain_and_truth_sizes_are_bounded(tmp_path, capsys):
     beam = shipped_problems()["abe_beam"].read_text().replace("elements = 10",
                                                              "elements = 100000000", 1)

@@ -35,6 +35,13 @@ MAX_LABEL_FILE_BYTES = 8 * 2**20
 #: Largest problem (TOML) file: the shipped ones have about 2 kB; an inline 500-DOF
 #: matrix is about 5 MB.
 MAX_PROBLEM_FILE_BYTES = 16 * 2**20
+#: Most bytes a text matrix file (Matrix Market, Harwell-Boeing) may hold per entry its
+#: header declares (a line ``5000 5000 -1.2345678901234567e+123`` has 36), plus
+#: :data:`MAX_HEADER_BYTES` for its header and comments; read through a counting stream,
+#: so a compressed file is held to the same bound after decompression.
+MAX_BYTES_PER_ENTRY = 128
+#: Most bytes of the header and comments of a text matrix file.
+MAX_HEADER_BYTES = 2**20
 #: Most matrix entries an ``[uncertainty]`` box may hold (every parameter stores dense
 #: ``N x N`` derivative matrices): 5e7 float64 numbers, 400 MB.
 MAX_BOX_ENTRIES = 50_000_000

@@ -40,8 +40,16 @@ import scipy.sparse as sp
 
 from fsf_opt._errors import ProblemFileError
 from fsf_opt.model.labels import read_labels
-from fsf_opt.model.limits import check_entries, resolve_path
-from fsf_opt.model.matrix_headers import SPARSE_NPZ_KEYS, check_declared, declared_shape, pick
+from fsf_opt.model.limits import check_entries, check_file_size, resolve_path
+from fsf_opt.model.matrix_headers import (
+    SPARSE_NPZ_KEYS,
+    check_declared,
+    declared_shape,
+    hb_shape,
+    open_counted,
+    pick,
+    text_limit,
+)
 
 MATRIX_FIELDS = ("M", "K", "D", "C", "K_V")
 LABEL_FIELDS = ("dof_labels", "actuator_labels")
@@ -229,7 +237,9 @@ def _as_2d(A: Any, key: str, where: str) -> Any:
 def _read_mm(p: Path, var: str, explicit: bool) -> Any:
     import scipy.io
 
-    return scipy.io.mmread(p)
+    entries = scipy.io.mminfo(p)[2]
+    with open_counted(p, text_limit(entries)) as f:
+        return scipy.io.mmread(f)
 
 
 def _read_hb(p: Path, var: str, explicit: bool) -> Any:
@@ -237,6 +247,8 @@ def _read_hb(p: Path, var: str, explicit: bool) -> Any:
     triangle, read as ``xUA`` and expanded ``A + A^T - diag(A)``."""
     import scipy.io
 
+    rows, cols = hb_shape(p, var, explicit)
+    check_file_size(p, text_limit(rows * cols + cols + 1), "the file")
     lines = p.read_text().splitlines(keepends=True)
     if len(lines) < 4 or len(lines[2]) < 3:
         raise ProblemFileError("not a valid Harwell-Boeing file (header shorter than 4 lines)")

@@ -10,13 +10,16 @@ numbers it would be a matrix of ones.
 
 from __future__ import annotations
 
+import bz2
+import gzip
+import io
 import math
 import zipfile
 from pathlib import Path
 from typing import IO
 
 from fsf_opt._errors import ProblemFileError
-from fsf_opt.model.limits import MAX_DOFS, check_dofs
+from fsf_opt.model.limits import MAX_BYTES_PER_ENTRY, MAX_DOFS, MAX_HEADER_BYTES, check_dofs
 
 #: Keys of a ``scipy.sparse.save_npz`` archive.
 SPARSE_NPZ_KEYS = {"format", "shape", "data", "indices", "indptr"}
@@ -48,7 +51,7 @@ def _mm_shape(p: Path, var: str, explicit: bool) -> tuple[int, ...]:
     return rows, cols
 
 
-def _hb_shape(p: Path, var: str, explicit: bool) -> tuple[int, ...]:
+def hb_shape(p: Path, var: str, explicit: bool) -> tuple[int, ...]:
     with open(p, encoding="ascii", errors="replace") as f:
         lines = [f.readline(256) for _ in range(3)]
     if len(lines[2]) < 3:
@@ -127,8 +130,44 @@ def _check_sparse_members(z: zipfile.ZipFile, keys: list[str], shape: tuple[int,
                                    f"{shape[0]} x {shape[1]} matrix")
 
 
+class _Counted(io.RawIOBase):
+    """A binary stream that refuses to deliver more than ``limit`` bytes."""
+
+    def __init__(self, raw: IO[bytes], limit: int, name: str) -> None:
+        self.raw, self.left, self.name = raw, limit, name
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buf) -> int:  # noqa: ANN001 - a writable buffer
+        n = self.raw.readinto(buf)
+        self.left -= n or 0
+        if self.left < 0:
+            raise ProblemFileError(f"the file holds more than the {MAX_BYTES_PER_ENTRY} bytes "
+                                   "per declared entry fsf-opt reads (MAX_BYTES_PER_ENTRY); "
+                                   "fix: check that the header's entry count is right")
+        return n
+
+    def close(self) -> None:
+        self.raw.close()
+        super().close()
+
+
+def text_limit(entries: int) -> int:
+    """Most bytes a text matrix file declaring ``entries`` entries may hold."""
+    return MAX_HEADER_BYTES + MAX_BYTES_PER_ENTRY * max(int(entries), 0)
+
+
+def open_counted(p: Path, limit: int) -> IO[bytes]:
+    """``p`` opened for reading (``.gz`` and ``.bz2`` decompressed), refusing to deliver
+    more than ``limit`` bytes."""
+    low = p.name.lower()
+    opener = gzip.open if low.endswith(".gz") else bz2.open if low.endswith(".bz2") else open
+    return io.BufferedReader(_Counted(opener(p, "rb"), limit, p.name))
+
+
 #: Header readers by format: ``(path, variable, explicit) -> declared shape``.
-HEADERS = {"mm": _mm_shape, "hb": _hb_shape, "mat": _mat_shape, "npz": _npz_shape,
+HEADERS = {"mm": _mm_shape, "hb": hb_shape, "mat": _mat_shape, "npz": _npz_shape,
            "npy": _npy_shape}
 
 
