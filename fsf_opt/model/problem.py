@@ -25,13 +25,18 @@ A problem file has the sections (all documented in the README and in
     The thesis method: ``sensors``, ``orders``, ``retained_modes``, optional
     ``reduced_sensors`` (Eq 177-186 before the fractional transform).
 ``[realisation]``
-    ``band`` (rad/s, or ``"auto"``: a decade below the first to a decade above the
-    highest FE mode) and ``sections`` (1 to 200) of the Oustaloup filters; optional
+    ``band`` (rad/s within ``[1e-6, 1e10]`` and at most 12 decades,
+    :func:`fsf_opt._validate.check_band`; or ``"auto"``: a decade below the first to a
+    decade above the highest FE mode) and ``sections`` (1 to 200) of the Oustaloup
+    filters; optional
     ``rolloff`` (a low-pass after every channel filter: ``W`` rad/s, ``"W,ORDER"`` or
     ``{frequency, order}``; :mod:`fsf_opt.model.rolloff`).
 ``[family]``
     ``parameter``, ``default``, ``min``, ``max`` (at most 1000) of a parametrised
     problem, selected as ``NAME:N``.
+
+Sizes are bounded before anything is allocated (:mod:`fsf_opt.model.limits`): the
+file, the DOFs, matrix entries, labels and the ``[uncertainty]`` box.
 
 Orders: every order of a problem (``structure.b``, ``sensors.orders``,
 ``baseline.orders``) must be a multiple of the base order ``1/n`` (``fractional.n``,
