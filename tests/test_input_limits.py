@@ -218,12 +218,18 @@ def test_pattern_files_are_refused(tmp_path, capsys, name):
 @pytest.mark.parametrize("header, entries, where", [
     ("general", "1 1 0.5\n2 2 1\n1 1 0.5\n", "(row 1, column 1)"),
     ("symmetric", "1 1 1\n2 1 0.1\n1 2 0.1\n2 2 1\n", "column 2)"),   # both triangles
+    ("hb", "", "(row 1, column 1)"),
 ])
 def test_duplicate_coordinate_entries_are_refused(tmp_path, capsys, header, entries, where):
-    m = _mtx(tmp_path, "M.mtx", f"%%MatrixMarket matrix coordinate real {header}\n"
-             f"2 2 {entries.count(chr(10))}\n{entries}")
+    if header == "hb":
+        A = sp.csc_matrix(([0.5, 0.5, 1.0], [0, 0, 1], [0, 2, 3]), shape=(2, 2))
+        scipy.io.hb_write(tmp_path / "M.rua", A)                 # keeps both (1, 1) entries
+        m = '"M.rua"'
+    else:
+        m = _mtx(tmp_path, "M.mtx", f"%%MatrixMarket matrix coordinate real {header}\n"
+                 f"2 2 {entries.count(chr(10))}\n{entries}")
     _refused(tmp_path, capsys, _problem(tmp_path, {**INLINE, "M": m}),
-             "`structure.M` (M.mtx)", "given twice", where)
+             f"`structure.M` ({m.strip(chr(34))})", "given twice", where)
 
 
 # -- labels ------------------------------------------------------------------------------

@@ -259,7 +259,9 @@ def _read_hb(p: Path, var: str, explicit: bool) -> Any:
     symmetric = mxtype[1] == "S"
     if symmetric:
         lines[2] = mxtype[0] + "U" + lines[2][2:]
-    A = sp.csr_array(scipy.io.hb_read(io.StringIO("".join(lines))))
+    raw = scipy.io.hb_read(io.StringIO("".join(lines)))
+    _check_duplicates(raw)  # before the conversion sums them
+    A = sp.csr_array(raw)
     if symmetric:
         if sp.triu(A, 1).nnz and sp.tril(A, -1).nnz:
             raise ProblemFileError(f"Harwell-Boeing type {mxtype} must store one triangle only; "
