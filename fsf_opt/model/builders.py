@@ -16,6 +16,7 @@ import numpy as np
 
 from fsf_opt._errors import InputError
 from fsf_opt._validate import check_finite_scalar
+from fsf_opt.model.limits import MAX_ENTRY, check_dofs
 from fsf_opt.model.structure import Structure
 
 
@@ -42,6 +43,21 @@ def beam_element_matrices(EI: float, rhoA: float, le: float) -> tuple[np.ndarray
     return k, m
 
 
+def _element_matrices(EI: float, rhoA: float, le: float) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`beam_element_matrices`, refused (naming the beam's fields) unless every entry
+    is finite and within :data:`~fsf_opt.model.limits.MAX_ENTRY`."""
+    with np.errstate(all="ignore"):  # a tiny element length overflows EI / le^3 to inf
+        ke, me = beam_element_matrices(np.float64(EI), np.float64(rhoA), np.float64(le))
+    for mat, what in ((ke, "stiffness (`E`, `I`"), (me, "mass (`rho`, `area`")):
+        top = float(np.max(np.abs(mat)))
+        if not top <= MAX_ENTRY:
+            size = f"of {top:.3g}" if np.isfinite(top) else "that overflow"
+            raise InputError(f"the beam's element {what}, `length`, `elements`) has entries "
+                             f"{size}, beyond the {MAX_ENTRY:g} fsf-opt takes (MAX_ENTRY); "
+                             "fix: check the units")
+    return ke, me
+
+
 def euler_bernoulli_beam(
     *,
     elements: int,
@@ -66,7 +82,8 @@ def euler_bernoulli_beam(
     Parameters
     ----------
     elements
-        Number of equal elements (>= 1).
+        Number of equal elements (>= 1; at most ``MAX_DOFS / 2 - 1``,
+        :data:`~fsf_opt.model.limits.MAX_DOFS`).
     length, EI, rhoA
         Beam length, bending stiffness and mass per unit length.
     root_translational, root_rotational
@@ -78,6 +95,8 @@ def euler_bernoulli_beam(
     """
     if not isinstance(elements, int) or isinstance(elements, bool) or elements < 1:
         raise InputError(f"`elements` must be an integer >= 1; got {elements!r}")
+    check_dofs(2 * elements + 2, f"`elements` = {elements} makes {2 * elements + 2} DOFs",
+               error=InputError)
     length = check_finite_scalar(length, "length", positive=True)
     EI = check_finite_scalar(EI, "EI", positive=True)
     rhoA = check_finite_scalar(rhoA, "rhoA", positive=True)
@@ -89,7 +108,7 @@ def euler_bernoulli_beam(
     ndof = 2 * nn
     K = np.zeros((ndof, ndof))
     M = np.zeros((ndof, ndof))
-    ke, me = beam_element_matrices(EI, rhoA, length / elements)
+    ke, me = _element_matrices(EI, rhoA, length / elements)
     for e in range(elements):
         sl = slice(2 * e, 2 * e + 4)
         K[sl, sl] += ke
@@ -140,6 +159,7 @@ def spring_mass_chain(
     if count is not None:
         if not isinstance(count, int) or isinstance(count, bool) or count < 1:
             raise InputError(f"`count` must be an integer >= 1; got {count!r}")
+        check_dofs(count, f"`count` = {count} makes {count} DOFs", error=InputError)
         for key, val, size in (("masses", masses, count), ("pads", pads, count)):
             if val is not None and np.ndim(val) != 0 and np.size(val) != size:
                 raise InputError(f"`{key}` must be one number or a list of `count` = {count} "
@@ -154,6 +174,7 @@ def spring_mass_chain(
     if m.ndim != 1 or m.size < 1 or not np.all(np.isfinite(m)) or np.any(m <= 0):
         raise InputError("`masses` must be a non-empty list of positive numbers")
     N = m.size
+    check_dofs(N, f"`masses` lists {N} masses (DOFs)", error=InputError)
     k = np.array(springs, dtype=float)
     if k.ndim != 1 or k.size not in (N - 1, N, N + 1) or not np.all(np.isfinite(k)) \
             or np.any(k < 0):
