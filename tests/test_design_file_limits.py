@@ -10,8 +10,8 @@ from pathlib import Path
 
 import pytest
 
-import fsf_opt._io as io
-from fsf_opt._io import MAX_JSON_DEPTH, json_depth, read_json_file
+import fsf_opt._json_input as json_input
+from fsf_opt._json_input import MAX_JSON_DEPTH, json_depth, read_json_file
 from fsf_opt.commands.cli import main
 from fsf_opt.fractional.design import Design
 
@@ -70,7 +70,9 @@ def test_sections_must_be_objects(key, value, shown, tmp_path, capsys):
     ("objective__band", [100.0, 0.1], "`objective.band`"),
     ("objective__band", [0.1, 100.0, 1e3], "`objective.band`"),
     ("objective__band", [True, 100.0], "`objective.band`"),
-    ("objective__band", [1e200, 1e300], "`objective.band` [1e+200, 1e+300] with 9 sections"),
+    ("objective__band", [1e200, 1e300], "`objective.band` = [1e+200, 1e+300] rad/s must lie "
+                                        "within"),
+    ("objective__band", [1e-4, 1e9], "`objective.band`"),  # 13 decades
     ("objective__sections", "x", "`objective.sections`"),
     ("objective__sections", 0, "`objective.sections`"),
     ("objective__rolloff", "bad", "`objective.rolloff`"),
@@ -142,7 +144,7 @@ def test_depth_ignores_brackets_in_strings():
 
 
 def test_size_limit(tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(io, "MAX_JSON_BYTES", 2048)
+    monkeypatch.setattr(json_input, "MAX_JSON_BYTES", 2048)
     folder = _write(tmp_path, _with(info={"pad": "x" * 4096}))
     _refused(capsys, folder, _implement(folder), "has more than 2048 bytes")
 

@@ -2,7 +2,7 @@
 that depend on that problem.
 
 ``fsf-opt certify`` and ``fsf-opt implement`` both read ``DESIGN_JSON`` with
-:func:`read_design`: the file within the limits of :func:`fsf_opt._io.read_json_file`,
+:func:`read_design`: the file within the limits of :func:`fsf_opt._json_input.read_json_file`,
 every field checked (:meth:`fsf_opt.fractional.design.Design.from_dict`), the problem it
 names (or ``--problem``) loaded, and the realisation it records (``objective.band``,
 ``sections``, ``rolloff``) checked to give finite channel filters; every message starts

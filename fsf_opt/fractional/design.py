@@ -8,7 +8,7 @@ transform, NLP) and what ``verification`` certifies.  Its JSON form,
 (``status``, ``iterations``, ``wall_s``), plus ``base_order`` and ``info``.
 
 A design file is input like any other: :meth:`Design.read` reads it within the limits of
-:func:`fsf_opt._io.read_json_file` and :meth:`Design.from_dict` checks every field it
+:func:`fsf_opt._json_input.read_json_file` and :meth:`Design.from_dict` checks every field it
 uses -- ``problem`` a name or path (at most :data:`MAX_PROBLEM_CHARS` characters, no
 control character), ``method`` one of :data:`METHODS`, each channel once with a string
 DOF and an order on the base grid, ``gain`` finite with ``|g| <= MAX_GAIN``,
@@ -28,8 +28,9 @@ from typing import Any
 import numpy as np
 
 from fsf_opt._errors import InputError, ProblemFileError
-from fsf_opt._io import read_json_file, to_jsonable, write_json
-from fsf_opt._validate import as_matrix
+from fsf_opt._io import to_jsonable, write_json
+from fsf_opt._json_input import read_json_file
+from fsf_opt._validate import as_matrix, check_band
 from fsf_opt.fractional.expanded import Channel, channels_from, expand
 from fsf_opt.model.orders import format_order, parse_order
 from fsf_opt.model.problem import Problem
@@ -166,7 +167,7 @@ class Design:
     @classmethod
     def read(cls, path: str | Path) -> Design:
         """Read ``design.json`` (or ``path/design.json`` for a directory) with the limits
-        of :func:`fsf_opt._io.read_json_file`.
+        of :func:`fsf_opt._json_input.read_json_file`.
 
         Raises
         ------
@@ -214,7 +215,7 @@ def _table(value: Any, key: str) -> dict:
 
 def _check_realisation(objective: dict) -> None:
     """The realisation recorded in ``objective``: ``band`` ``[low, high]`` rad/s with
-    ``0 < low < high`` finite, ``sections`` an integer in ``[1, MAX_SECTIONS]``, ``rolloff``
+    ``0 < low < high`` finite and within the limits of :func:`fsf_opt._validate.check_band`, ``sections`` an integer in ``[1, MAX_SECTIONS]``, ``rolloff``
     a roll-off (:func:`fsf_opt.model.rolloff.parse_rolloff`)."""
     band = objective.get("band")
     if band is not None:
@@ -224,6 +225,7 @@ def _check_realisation(objective: dict) -> None:
                 and 0 < band[0] < band[1]):
             raise ProblemFileError("`objective.band` must be [low, high] rad/s with "
                                    f"0 < low < high (finite numbers); got {_kind(band)}")
+        check_band(band, "objective.band")  # the limits of a problem file's band
     sections = objective.get("sections")
     if sections is not None and (isinstance(sections, bool) or not isinstance(sections, int)
                                  or not 1 <= sections <= MAX_SECTIONS):
