@@ -66,8 +66,15 @@ def test_defective_zero_under_similarity_is_unstable(seed, q):
     T = rng.standard_normal((4, 4))
     J = np.zeros((4, 4))
     J[0, 1] = 1.0
-    J[2:, 2:] = pair(np.exp(1j * (q * np.pi / 2 + 0.5)))
+    J[2:, 2:] = np.round(pair(np.exp(1j * (q * np.pi / 2 + 0.5))) * 2**20) / 2**20
     A = T @ J @ np.linalg.inv(T)
+    rep = eigen_test(A, q)
+    # rounded, A is not exactly singular: its tiny eigenvalues are not a verdict
+    assert not rep.stable and rep.n_zero >= 1 and not rep.decided
+    # under an exact (unimodular integer) similarity it is singular: unstable
+    Ti = np.eye(4) + np.triu(rng.integers(-3, 4, (4, 4)), 1)
+    A = np.linalg.inv(Ti) @ J @ Ti
+    assert np.array_equal(Ti @ A, J @ Ti)
     rep = eigen_test(A, q)
     assert not rep.stable and rep.n_zero >= 1
     assert certify(A, q).verdict == "unstable"

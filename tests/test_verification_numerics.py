@@ -27,9 +27,12 @@ def test_scaling_is_invariant(s):
 def test_tiny_stable_eigenvalue_is_not_unstable():
     cert = certify(np.diag([-1e-15, -1.0, -2.0]), 0.5)
     assert cert.verdict != "unstable"
-    cert = certify(np.diag([-1e-18, -1.0, -2.0]), 0.5)
+    cert = certify(np.diag([-1e-18, -1.0, -2.0]), 0.5, verified=False)
     assert cert.verdict == "inconclusive" and not cert.eigen_decided
     assert "cannot be told from 0" in cert.reason
+    # the verified layer decides it exactly (three 1 x 1 blocks)
+    cert = certify(np.diag([-1e-18, -1.0, -2.0]), 0.5)
+    assert cert.verdict == "certified" and cert.margin_enclosure[0] > 0
     # a genuinely singular matrix stays unstable
     assert certify(np.diag([0.0, -1.0, -2.0]), 0.5).verdict == "unstable"
 

@@ -127,6 +127,9 @@ class Certificate:
     eigen_decided : bool
         False when the eigen test cannot decide (``stable`` is then False and
         the verdict ``"inconclusive"``).
+    margin_enclosure : (float, float) or None
+        Rigorous enclosure ``[lo, hi]`` of the angular margin when the verified
+        layer (:mod:`verification._verified`) decided, else None.
     X : ndarray or None
         The verified certificate matrix for the *original* ``A`` when one was
         formed (realified ``[[Xr, -Xi], [Xi, Xr]]`` for ``0 < order < 1``); not
@@ -155,6 +158,7 @@ class Certificate:
     details: dict = field(default_factory=dict)
     margin_error_rad: float = float("nan")
     eigen_decided: bool = True
+    margin_enclosure: tuple[float, float] | None = None
     X: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -191,6 +195,11 @@ class Certificate:
         )
         set_(self, "checks", dict(self.checks))
         set_(self, "details", dict(self.details))
+        if self.margin_enclosure is not None:
+            lo, hi = (float(v) for v in self.margin_enclosure)
+            if not lo <= hi:
+                raise InputError(f"`margin_enclosure` must satisfy lo <= hi; got {lo}, {hi}")
+            set_(self, "margin_enclosure", (lo, hi))
         if self.X is not None:
             x = np.array(self.X, dtype=np.float64)
             x.setflags(write=False)
@@ -213,6 +222,7 @@ class Certificate:
             "distance_margin": json_safe(self.distance_margin),
             "margin_error_rad": json_safe(self.margin_error_rad),
             "eigen_decided": self.eigen_decided,
+            "margin_enclosure": json_safe(self.margin_enclosure),
             "unstable_eigenvalues": json_safe(self.unstable_eigenvalues),
             "eigenvalues": json_safe(self.eigenvalues),
             "method": self.method,

@@ -10,12 +10,23 @@ even when the eigen test says unstable, as a cross-check; the verdict is then
 still ``"unstable"``.  When the eigen test cannot decide (eigenvalues that cannot
 be told from 0 or from the sector boundary within their rounding-error radius,
 none resolvably unstable) the verdict is ``"inconclusive"``, with the reason.
+
+**Verified layer.**  When that verdict is ``"inconclusive"`` (or ``"unstable"``
+for ``n <= 60``, as a confirmation), the sector test is decided again on
+rigorous Arb enclosures (:mod:`verification._verified`) within a budget
+(``verified_max_n``, ``verified_seconds``).  Its decision replaces the
+floating-point one: ``"certified"`` with ``method`` ``"verified enclosure, N
+bits"`` (or ``"exact ..."``), or ``"unstable"``; ``margin_enclosure`` is then a
+rigorous ``[lo, hi]`` of the angular margin and ``details["verified"]`` records
+the method, precision, time and reason.  ``verified=False`` turns it off.
 """
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -25,10 +36,11 @@ from fsf_opt._validate import as_square_matrix, check_options, check_order, chec
 
 from ._balance import Balanced
 from ._certificate import Certificate, verdict_from
-from ._eigen import EigenReport, Spectrum, analyse
+from ._eigen import EigenReport, Spectrum, analyse, sector_distance
 from ._lmi import default_form
 from ._modal import modal_certificate
 from ._sdp import solve_lmi
+from ._verified import Verified, verify
 
 __all__ = ["certify", "METHODS", "SDP", "MODAL", "EIGEN", "run_attempts", "assemble"]
 
@@ -37,6 +49,7 @@ SDP = "generic SDP"
 MODAL = "modal blocks + perturbation bound"
 EIGEN = "eigen test"
 _SDP_MAX_N = 30
+_CONFIRM_N = 60  # "unstable" verdicts up to this size are confirmed by the verified layer
 
 
 def _sdp_attempt(bal: Balanced, q: float, form: str, rel: float, opts: dict) -> dict:
@@ -83,6 +96,10 @@ def run_attempts(
     ``spec`` is the spectrum of ``bal.mats[0]`` if already computed.
     """
     attempts: list[dict] = []
+    if plan and not bal.exact:
+        return [{"method": plan[0][0], "form": plan[0][1], "verified": False, "status": None,
+                 "reason": f"not attempted: {bal.reason}", "checks": {}, "X": None,
+                 "wall_s": 0.0}]
     for method, form in plan:
         if method == SDP:
             attempts.append(_sdp_attempt(bal, q, form, rel, opts))
@@ -185,6 +202,9 @@ def certify(
     solver_options: Mapping[str, Any] | None = None,
     loop: str = "ideal",
     sdp_max_n: int = _SDP_MAX_N,
+    verified: bool = True,
+    verified_max_n: int = 200,
+    verified_seconds: float = 5.0,
 ) -> Certificate:
     """Certify stability of the commensurate system ``D^order z = A z``.
 
@@ -208,6 +228,14 @@ def certify(
         Label stored in the certificate ("ideal", "realised", ...).
     sdp_max_n : int
         Largest state dimension for which ``"auto"`` tries the generic SDP.
+    verified : bool
+        Whether an undecided verdict (and an ``"unstable"`` one for ``n <= 60``)
+        is decided again on rigorous enclosures (module docstring); not with
+        ``method="eigen"``.
+    verified_max_n : int
+        Largest irreducible diagonal block the verified layer encloses.
+    verified_seconds : float
+        CPU-time budget of the verified layer (checked between precisions).
 
     Returns
     -------
@@ -239,6 +267,10 @@ def certify(
     opts = check_options(solver_options)
     if not isinstance(loop, str) or not loop:
         raise InputError(f"`loop` must be a non-empty string; got {loop!r}")
+    if not isinstance(verified_max_n, int) or isinstance(verified_max_n, bool) or (
+            verified_max_n < 1):
+        raise InputError(f"`verified_max_n` must be a positive integer; got {verified_max_n!r}")
+    seconds = check_positive(verified_seconds, "verified_seconds")
     eig, bal, spec = analyse(A, q)
     n = A.shape[0]
     form = default_form(q)
@@ -257,4 +289,59 @@ def certify(
     else:
         plan = [(MODAL, form)]
     attempts = run_attempts(bal, q, plan, rel, opts, spec) if plan and np.any(A) else []
-    return assemble(eig, attempts, loop=loop, t0=t0)
+    cert = assemble(eig, attempts, loop=loop, t0=t0)
+    if verified and method != "eigen" and (
+        cert.verdict == "inconclusive" or (cert.verdict == "unstable" and n <= _CONFIRM_N)
+    ):
+        res = verify(A, q, max_n=verified_max_n, seconds=seconds)
+        cert = with_verified(cert, res, t0=t0)
+    return cert
+
+
+def _record(res: Verified) -> dict:
+    return {"decided": res.decided, "stable": res.stable, "method": res.method,
+            "bits": res.bits, "margin_enclosure": list(res.margin), "reason": res.reason,
+            "blocks": res.blocks, "wall_s": res.wall_s, "cpu_s": res.cpu_s}
+
+
+def with_verified(cert: Certificate, res: Verified, *, t0: float) -> Certificate:
+    """``cert`` with the verified layer's decision (module docstring) folded in."""
+    details = {**cert.details, "verified": _record(res)}
+    checks = {**cert.checks, "verified_wall_s": res.wall_s}
+    same = res.decided and not res.stable and cert.verdict == "unstable"
+    if not res.decided or same:
+        reason = cert.reason
+        if cert.verdict == "inconclusive":
+            reason += f" The verified layer ({res.wall_s:.3g} s) could not decide either: " \
+                      f"{res.reason}."
+        elif same:
+            reason += f" Confirmed by the verified layer ({res.method}, {res.wall_s:.3g} s)."
+        return replace(cert, reason=reason, details=details, checks=checks,
+                        wall_s=time.perf_counter() - t0)
+    lo, hi = res.margin
+    w = res.eigenvalues
+    rho = float(np.max(np.abs(w))) if w.size else 0.0
+    dist = float(np.min(sector_distance(w, cert.order))) / rho if rho > 0 else 0.0
+    mid = 0.5 * (lo + hi)
+    err = float(np.nextafter(max(hi - mid, mid - lo), np.inf))
+    enclosure = f"margin in [{lo:.6g}, {hi:.6g}] rad"
+    if res.stable:
+        reason = (f"Stable and certified by the verified layer ({res.reason}; {enclosure}; "
+                  f"{res.wall_s:.3g} s). The floating-point test alone: {cert.reason}")
+        verdict = "certified"
+    else:
+        reason = (f"Unstable by the verified layer ({res.reason}; {enclosure}; "
+                  f"{res.wall_s:.3g} s). The floating-point test alone: {cert.reason}")
+        verdict = "unstable"
+    checks.update({"verified_margin_lo": lo, "verified_margin_hi": hi,
+                   "verified_bits": res.bits})
+    return Certificate(
+        order=cert.order, verdict=verdict, stable=res.stable, certified=res.stable,
+        margin_rad=mid if math.isfinite(mid) else cert.margin_rad,
+        distance_margin=dist, margin_error_rad=err, eigen_decided=True,
+        eigenvalues=w, unstable_eigenvalues=res.unstable, method=res.method,
+        solver_status=cert.solver_status, reason=reason, checks=checks,
+        wall_s=time.perf_counter() - t0, loop=cert.loop, details=details,
+        margin_enclosure=(lo, hi), X=None,
+    )
+

@@ -38,10 +38,15 @@ unstable; undecided, ``decided`` False, reported as ``"inconclusive"`` by
   spread :math:`s_k = 2 (10\epsilon)^{1/k} \|A_s\|_F^{1-1/k}`
   (:func:`verification._radii.error_radii`).
 * An eigenvalue whose disc contains 0 cannot be told from 0.  It makes the
-  system unstable only if it is resolvably zero: computed exactly 0, or part of
-  a small cluster (2 to 4) within rounding of a defective zero of a
-  numerically singular block (a double integrator under a similarity
-  transform).  Otherwise it leaves the test undecided.
+  system unstable only if it is resolvably zero *and* ``A_s`` is proved exactly
+  singular (rank over the rationals,
+  :func:`verification._verified.exactly_singular`): resolvably zero means
+  computed exactly 0, or part of a small cluster (2 to 4) within rounding of a
+  defective zero of a numerically singular block (a double integrator under a
+  similarity transform).  Otherwise it leaves the test undecided.
+* When the power-of-two scaling cannot be kept exact (entries spanning more
+  than the binary64 range, :mod:`verification._balance`), the test is
+  undecided: the matrix it would judge is not similar to ``A``.
 * A non-zero eigenvalue inside the sector is unstable if its disc lies inside
   (or it is computed exactly on the boundary); if its disc crosses the
   boundary the test is undecided.  Eigenvalues within their radius of the
@@ -59,7 +64,7 @@ Applications, IMACS/IEEE-SMC, Lille, 1996, pp. 963-968.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -67,6 +72,7 @@ from fsf_opt._validate import as_square_matrix, check_order
 
 from ._balance import Balanced, balance
 from ._radii import Spectrum, decoupled, spectrum
+from ._verified import exactly_singular
 
 __all__ = ["EigenReport", "Spectrum", "analyse", "eigen_test", "sector_distance", "spectrum"]
 
@@ -186,7 +192,11 @@ def analyse(
     bal = balance(A)
     As = bal.mats[0]
     spec = spectrum(As)
-    return _report(As, bal.c, q, spec, zero_tol), bal, spec
+    rep = _report(As, bal.c, q, spec, zero_tol)
+    if not bal.spectral:
+        rep = replace(rep, decided=False, stable=False, reason=(
+            f"the eigen test cannot decide: {bal.reason}"))
+    return rep, bal, spec
 
 
 def _angle_error(w: np.ndarray, radius: np.ndarray) -> np.ndarray:
@@ -268,6 +278,9 @@ def _report(
         with np.errstate(over="ignore"):
             zero = np.abs(ws) / c <= float(zero_tol)
         near = np.zeros(n, dtype=bool)
+    elif np.any(zero) and not exactly_singular(As):
+        # a zero eigenvalue is a verdict only when proved: A_s exactly singular
+        zero, near = np.zeros(n, dtype=bool), near | zero
     beta = q * np.pi / 2
     unres = zero | near
     psi = np.where(unres, 0.0, np.abs(np.angle(ws)))
