@@ -159,7 +159,7 @@ def test_resolvably_unstable_vertex_still_decides_unstable():
 
 
 def test_report_says_undecided_in_the_eigen_column():
-    loop = certify(UNDECIDED, Q)
+    loop = certify(UNDECIDED, Q, verified=False)
     assert not loop.eigen_decided
     cert = DesignCertificate(problem="p", method="m", loops={"ideal": loop},
                              unstable_modes={"ideal": []}, base_order=Fraction(1, 2))

@@ -73,19 +73,24 @@ class Balanced:
 
         ``X`` may be ``(n, n)`` or a block matrix of ``(k n, k n)``; each ``n x n``
         block is mapped by ``T (.) T^T`` (exact: ``T`` is a permuted diagonal of
-        powers of two).
+        powers of two).  None when the mapped matrix is not representable in
+        binary64 (a balancing by powers of two beyond about ``2^+-500``).
         """
         n = self.T.shape[0]
         k = X.shape[0] // n
         big = np.kron(np.eye(k), self.T)
-        return big @ X @ big.T
+        with np.errstate(all="ignore"):
+            out = big @ X @ big.T
+        return out if np.all(np.isfinite(out)) else None
 
     def to_original_dual(self, P: np.ndarray) -> np.ndarray:
         """Map a ``P`` of the form ``A^T P + P A`` back: ``T^{-T} P T^{-1}`` (exact)."""
         Tinv = np.zeros_like(self.T.T)
         nz = self.T.T != 0
         Tinv[nz] = 1.0 / self.T.T[nz]
-        return Tinv.T @ P @ Tinv
+        with np.errstate(all="ignore"):
+            out = Tinv.T @ P @ Tinv
+        return out if np.all(np.isfinite(out)) else None
 
 
 def _pow2_of_max(M: np.ndarray) -> float:

@@ -18,7 +18,8 @@ rigorous Arb enclosures (:mod:`verification._verified`) within a budget
 floating-point one: ``"certified"`` with ``method`` ``"verified enclosure, N
 bits"`` (or ``"exact ..."``), or ``"unstable"``; ``margin_enclosure`` is then a
 rigorous ``[lo, hi]`` of the angular margin and ``details["verified"]`` records
-the method, precision, time and reason.  ``verified=False`` turns it off.
+the method, precision, time and reason.  Only for ``method="auto"``;
+``verified=False`` turns it off.
 """
 
 from __future__ import annotations
@@ -230,8 +231,8 @@ def certify(
         Largest state dimension for which ``"auto"`` tries the generic SDP.
     verified : bool
         Whether an undecided verdict (and an ``"unstable"`` one for ``n <= 60``)
-        is decided again on rigorous enclosures (module docstring); not with
-        ``method="eigen"``.
+        is decided again on rigorous enclosures (module docstring); only with
+        ``method="auto"`` (an explicit method asks for that certificate alone).
     verified_max_n : int
         Largest irreducible diagonal block the verified layer encloses.
     verified_seconds : float
@@ -290,7 +291,7 @@ def certify(
         plan = [(MODAL, form)]
     attempts = run_attempts(bal, q, plan, rel, opts, spec) if plan and np.any(A) else []
     cert = assemble(eig, attempts, loop=loop, t0=t0)
-    if verified and method != "eigen" and (
+    if verified and method == "auto" and (
         cert.verdict == "inconclusive" or (cert.verdict == "unstable" and n <= _CONFIRM_N)
     ):
         res = verify(A, q, max_n=verified_max_n, seconds=seconds)
