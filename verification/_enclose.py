@@ -60,7 +60,9 @@ def _components(discs: Discs) -> list[np.ndarray]:
     c = np.array([complex(z.mid()) for z in discs.centres])
     r = np.array([float(x.upper()) for x in discs.radii]) * (1 + 1e-12) + 1e-300
     d = np.abs(c[:, None] - c[None, :]) * (1 - 1e-12)
-    adj = d <= r[:, None] + r[None, :]
+    # the binary64 centres err by at most u |c| each (u = 2^-53): widen by 1e-15 |c|
+    slack = 1e-15 * (np.abs(c)[:, None] + np.abs(c)[None, :])
+    adj = d <= r[:, None] + r[None, :] + slack
     _, lab = connected_components(csr_matrix(adj), directed=False)
     return [np.flatnonzero(lab == k) for k in range(lab.max() + 1)]
 
