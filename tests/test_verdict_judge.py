@@ -267,7 +267,7 @@ def test_families_are_hard_and_varied(judged):
     kinds = {k for k, *_ in judged}
     assert kinds == {"scaled", "near", "jordan", "boundary", "mixed", "tiny", "large"}
     wide = [A for k, A, *_ in judged if k == "scaled"]
-    span = [np.log2(np.abs(A[A != 0])).ptp() for A in wide]
+    span = [np.ptp(np.log2(np.abs(A[A != 0]))) for A in wide]
     assert sum(s > 1100 for s in span) >= 4  # beyond any one global scaling
     assert sum(m[1] < 0 for *_, m, _ in judged) >= 15  # truly unstable cases
     assert sum(m[0] > 0 for *_, m, _ in judged) >= 30
@@ -302,3 +302,19 @@ def test_exactly_on_the_boundary_is_never_certified(judged):
     rows = [r for r in judged if r[0] == "boundary"]
     assert rows and all(r[3][0] <= 0 <= r[3][1] or r[3][1] < 0 for r in rows)
     assert not [r for r in rows if r[4].verdict == "certified"], _show(rows)
+
+
+def test_similarity_beyond_the_double_range_is_not_certified():
+    # S A0 S^-1 with S = diag(2^332, 2^332, 2^-332, 2^-332): exactly similar to A0,
+    # whose eigenvalues are about -0.87, -0.17, 1.19, 3.58 (unstable at any order)
+    rng = np.random.default_rng(11)
+    Q = _orthogonal(rng, 4)
+    A0 = Q @ np.diag([-0.87, -0.17, 1.19, 3.58]) @ Q.T
+    k = np.array([332, 332, -332, -332])
+    A = np.ldexp(A0, (k[:, None] - k[None, :]).astype(np.int32))
+    assert np.array_equal(np.ldexp(A, (k[None, :] - k[:, None]).astype(np.int32)), A0)
+    lo, hi = _margin_of(_exact_roots(A), 1 / 24)
+    assert hi < 0
+    cert = certify(A, 1 / 24)
+    assert cert.verdict == "unstable"
+    assert cert.margin_rad < 0
