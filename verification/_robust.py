@@ -135,7 +135,7 @@ def certify_common(
 
     bal = balance_common(verts)
     lmi = None
-    if stable and n <= sdp_max_n:  # an eigen-unstable matrix cannot be certified
+    if stable and n <= sdp_max_n and bal.exact:  # eigen-unstable or inexact: none
         lmi = solve_lmi(bal.mats, q, form=form, rel_margin=rel, solver_options=opts)
     verified = lmi is not None and lmi.verified
     # an undecided matrix makes the verdict inconclusive, unless another one is
