@@ -188,7 +188,7 @@ def gershgorin(B, V: np.ndarray, precisions, clock, *, theta) -> tuple[Discs | N
             best = None
             for transpose in (False, True):
                 cen, rad = _rows(M, n, transpose)
-                cand = Discs(cen, rad, p, "verified enclosure")
+                cand = Discs(cen, rad, p, "Gershgorin discs of a refined modal form")
                 got = judge(cand, theta)
                 if best is None or got["status"] != "open":
                     best = (cand, got, rad)
@@ -221,7 +221,7 @@ def arb_eig(B, precisions, clock) -> Discs | None:
                 cen = [flint.acb(z.mid()) for z in E]
                 rad = [(z - c).abs_upper() for z, c in zip(E, cen, strict=True)]
                 if all(x.is_finite() for x in rad):
-                    return Discs(cen, rad, p, "verified enclosure (acb_mat.eig)")
+                    return Discs(cen, rad, p, "acb_mat.eig")
     return None
 
 

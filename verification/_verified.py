@@ -293,16 +293,19 @@ def _combine(flint, results: list[dict], theta, n_blocks: int, done) -> Verified
     margin = (_down(lo - theta), _up(hi - theta))
     if "unstable" in status:
         r = results[status.index("unstable")]
-        method = r["how"] if r["how"].startswith("exact") else f"{r['how']}, {r['bits']} bits"
+        exact = r["how"].startswith("exact")
+        method = r["how"] if exact else f"verified enclosure, {r['bits']} bits"
         return done(decided=True, stable=False, margin=margin, bits=r.get("bits", 0),
                     method=method, eigenvalues=centres, unstable=unstable, blocks=n_blocks,
-                    reason=f"{method}: an eigenvalue lies in the unstable sector or at 0")
+                    reason=(f"{method}" + ("" if exact else f" ({r['how']})") + ": an "
+                            "eigenvalue lies in the unstable sector or at 0"))
     if all(s == "stable" for s in status) and len(results) == n_blocks:
         method = f"verified enclosure, {bits} bits" if bits else "exact (triangular blocks)"
         return done(decided=True, stable=True, margin=margin, bits=bits, method=method,
                     eigenvalues=centres, blocks=n_blocks,
-                    reason=(f"{method} ({'; '.join(hows)}): every eigenvalue lies in a "
-                            "disc strictly outside the unstable sector"))
+                    reason=(f"{method} ({', '.join(hows)} over {n_blocks} irreducible "
+                            "block(s)): every eigenvalue lies in a disc strictly outside "
+                            "the unstable sector"))
     why = "; ".join(r["why"] for r in results if r["status"] == "open")
     return done(decided=False, stable=False, margin=margin, eigenvalues=centres,
-                blocks=n_blocks, reason=f"the verified layer cannot decide: {why}")
+                blocks=n_blocks, reason=why)
