@@ -30,6 +30,7 @@ singularity (:func:`verification._verified.exactly_singular`).
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
@@ -169,16 +170,18 @@ def gershgorin(B, V: np.ndarray, precisions, clock, *, theta) -> tuple[Discs | N
     """Gershgorin discs of ``V^-1 B V``, refining ``V`` and raising the precision.
 
     ``B`` is an exact ``flint.arb_mat``; ``V`` a binary64 eigenvector matrix.
-    ``clock()`` is False once the time budget is spent.  Returns the last discs
+    ``clock(need)`` is False once ``need`` more CPU seconds would overrun the budget
+    (a step is predicted to cost twice the last one).  Returns the last discs
     and their verdict (:func:`judge`); ``(None, {})`` if ``V`` is singular.
     """
     flint = _flint()
     n = B.nrows()
     Va = flint.acb_mat(V.tolist())
-    discs, res = None, {}
+    discs, res, last = None, {}, 0.0
     for p in precisions:
-        if discs is not None and not clock():
+        if discs is not None and not clock(2.0 * last):
             break
+        t0 = time.thread_time()
         with flint.ctx.workprec(p):
             Ba = flint.acb_mat(B)
             try:
@@ -202,6 +205,7 @@ def gershgorin(B, V: np.ndarray, precisions, clock, *, theta) -> tuple[Discs | N
             except (ValueError, np.linalg.LinAlgError):
                 return discs, res
             Va = (Va + Va * flint.acb_mat(G.tolist())).mid()
+        last = time.thread_time() - t0
     return discs, res
 
 

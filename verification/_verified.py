@@ -257,8 +257,9 @@ def verify(
     opts = {"max_n": max_n, "seconds": seconds, "precisions": tuple(precisions),
             "eig_max_n": eig_max_n, "charpoly_max_n": charpoly_max_n}
 
-    def clock() -> bool:
-        return time.thread_time() - c0 < seconds
+    def clock(need: float = 0.0) -> bool:
+        """Whether ``need`` more CPU seconds still fit in the budget."""
+        return time.thread_time() - c0 + need < seconds
 
     with flint.ctx.workprec(max(precisions)):
         theta = flint.arb(q) * flint.arb.pi() / 2
