@@ -319,3 +319,43 @@ def test_similarity_beyond_the_double_range_is_not_certified():
     cert = certify(A, 1 / 24)
     assert cert.verdict == "unstable"
     assert cert.margin_rad < 0
+
+
+def test_scaling_that_would_lose_entries_is_flagged_not_used():
+    from verification._balance import balance
+
+    A = np.array([[2.0**1000, 2.0**-1000], [2.0**-1000, -1.0]])
+    bal = balance(A)
+    assert not bal.exact and not bal.spectral and bal.lost == 2
+    assert "underflow" in bal.reason
+    cert = certify(A, 0.5, verified=False)
+    assert cert.verdict == "inconclusive" and "binary64" in cert.reason
+    assert cert.details["attempts"] == []
+    # a similarity by 2^+-400 (entries over 2^+-800) is undone exactly in exponent space
+    k = np.array([400, -400, 0])
+    A0 = np.array([[-1.0, 3.0, 0.5], [-2.0, -1.0, 0.25], [1.0, 0.5, -3.0]])
+    A = np.ldexp(A0, (k[:, None] - k[None, :]).astype(np.int32))
+    bal = balance(A)
+    assert bal.exact and np.max(np.abs(bal.mats[0])) < 1
+    assert certify(A, 0.5, verified=False).verdict == "certified"
+
+
+def test_verified_layer_budget_and_bad_input():
+    from fsf_opt._errors import InputError
+
+    A = np.array([[-(2.0**1000), 2.0**-1000], [2.0**-1000, -1.0]])  # stable, unscalable
+    q = 0.5
+    assert certify(A, q, verified=False).verdict == "inconclusive"
+    capped = certify(A, q, verified_max_n=1)
+    assert capped.verdict == "inconclusive" and "max_n=1" in capped.reason
+    full = certify(A, q)
+    lo, hi = _margin_of(_exact_roots(A), q)
+    assert full.verdict == "certified" and lo > 0
+    enc = full.margin_enclosure
+    assert enc[0] <= hi and lo <= enc[1] and enc[0] > 0
+    assert full.method.startswith("verified enclosure")
+    assert full.details["verified"]["wall_s"] >= 0 and "verified_wall_s" in full.checks
+    with pytest.raises(InputError, match="verified_max_n"):
+        certify(A, q, verified_max_n=0)
+    with pytest.raises(InputError, match="verified_seconds"):
+        certify(A, q, verified_seconds=-1.0)
