@@ -12,7 +12,8 @@ be told from 0 or from the sector boundary within their rounding-error radius,
 none resolvably unstable) the verdict is ``"inconclusive"``, with the reason.
 
 **Verified layer.**  When that verdict is ``"inconclusive"`` (or ``"unstable"``
-for ``n <= 60``, as a confirmation), the sector test is decided again on
+for ``n <= 60`` with weak evidence, as a confirmation: no eigenvalue inside the sector
+by ``1e6`` times its error radius), the sector test is decided again on
 rigorous Arb enclosures (:mod:`verification._verified`) within a budget
 (``verified_max_n``, ``verified_seconds``).  Its decision replaces the
 floating-point one: ``"certified"`` with ``method`` ``"verified enclosure, N
@@ -292,11 +293,27 @@ def certify(
     attempts = run_attempts(bal, q, plan, rel, opts, spec) if plan and np.any(A) else []
     cert = assemble(eig, attempts, loop=loop, t0=t0)
     if verified and method == "auto" and (
-        cert.verdict == "inconclusive" or (cert.verdict == "unstable" and n <= _CONFIRM_N)
+        cert.verdict == "inconclusive" or (cert.verdict == "unstable" and _weak(eig, n))
     ):
         res = verify(A, q, max_n=verified_max_n, seconds=seconds)
         cert = with_verified(cert, res, t0=t0)
     return cert
+
+
+def _weak(eig: EigenReport, n: int) -> bool:
+    """Whether a floating-point "unstable" is worth confirming (``n <= 60``).
+
+    Not when an eigenvalue lies inside the sector by more than ``1e6`` times its
+    first-order error radius.
+    """
+    if n > _CONFIRM_N:
+        return False
+    depth = -sector_distance(eig.eigenvalues, eig.order)
+    inside = depth > 0
+    if not np.any(inside):
+        return True
+    rad = np.maximum(eig.error_radius[inside], np.finfo(float).tiny)
+    return not bool(np.max(depth[inside] / rad) >= 1e6)
 
 
 def _record(res: Verified) -> dict:
