@@ -29,7 +29,6 @@ singularity (:func:`verification._verified.exactly_singular`).
 
 from __future__ import annotations
 
-import math
 import time
 from dataclasses import dataclass
 
@@ -253,13 +252,3 @@ def charpoly_roots(Q, precisions, clock) -> Discs | None:
     if not all(x.is_finite() for x in rad):  # pragma: no cover
         return None
     return Discs(cen, rad, max(precisions), "exact characteristic polynomial, certified roots")
-
-
-def zero_root(Q) -> bool:
-    """True iff 0 is a root of the exact characteristic polynomial (``det Q == 0``)."""
-    return Q.det() == 0
-
-
-def radius_ok(discs: Discs) -> bool:
-    """All radii finite (Arb returns infinite radii when a solve loses everything)."""
-    return all(x.is_finite() and not math.isinf(float(x.upper())) for x in discs.radii)
