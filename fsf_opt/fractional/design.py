@@ -215,8 +215,10 @@ def _table(value: Any, key: str) -> dict:
 
 def _check_realisation(objective: dict) -> None:
     """The realisation recorded in ``objective``: ``band`` ``[low, high]`` rad/s with
-    ``0 < low < high`` finite and within the limits of :func:`fsf_opt._validate.check_band`, ``sections`` an integer in ``[1, MAX_SECTIONS]``, ``rolloff``
-    a roll-off (:func:`fsf_opt.model.rolloff.parse_rolloff`)."""
+    ``0 < low < high`` finite and within the limits of
+    :func:`fsf_opt._validate.check_band`, ``sections`` an integer in
+    ``[1, MAX_SECTIONS]``, ``rolloff`` a roll-off
+    (:func:`fsf_opt.model.rolloff.parse_rolloff`)."""
     band = objective.get("band")
     if band is not None:
         ok = isinstance(band, list) and len(band) == 2 and all(
