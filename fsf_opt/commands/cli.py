@@ -156,6 +156,9 @@ def _add_design(sub) -> None:
     sp.add_argument("--scheduler", default=None,
                     help="Dask scheduler for subset sweeps: threads (default), processes, "
                          "serial, or tcp://HOST:PORT")
+    sp.add_argument("--index", choices=("initial", "disturbance"), default="initial",
+                    help="J of a random initial state (default) or J_d = E[z'z] under the "
+                         "[disturbance] load, outputs of [outputs] (docs/loads.md)")
     sp.set_defaults(func=_cmd_design)
 
 

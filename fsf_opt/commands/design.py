@@ -12,6 +12,7 @@ from fsf_opt._io import check_output_dir, json_bytes, write_artefacts
 from fsf_opt._timing import timed_stage
 from fsf_opt.commands._checks import check_float, check_int, check_scheduler
 from fsf_opt.fractional.design import Design
+from fsf_opt.model.loads import with_index
 from fsf_opt.model.problem import Problem, load_problem
 from fsf_opt.optimise.methods import make_design
 from fsf_opt.realised.performance import INDEX_RTOL
@@ -36,6 +37,9 @@ def check_design_options(args: argparse.Namespace) -> None:
     check_scheduler(args.scheduler)
     check_realisation_options(args)
     check_robust_options(args)
+    if getattr(args, "index", "initial") == "disturbance" and args.method == "nlp-robust":
+        raise InputError("`--index disturbance` is not available with `--robust` (the robust "
+                         "design minimises the initial-condition J)")
     if args.out:
         check_output_dir(args.out)
 
@@ -80,7 +84,7 @@ def check_robust_options(args: argparse.Namespace) -> None:
 def run_design(args: argparse.Namespace) -> int:
     """CLI handler: returns 0 on success (errors propagate as FsfError)."""
     check_design_options(args)
-    shipped = load_problem(args.problem)
+    shipped = with_index(load_problem(args.problem), getattr(args, "index", "initial"))
     rolloff = getattr(args, "rolloff", None)
     problem = override_realisation(shipped, getattr(args, "band", None),
                                    getattr(args, "sections", None),
@@ -109,6 +113,10 @@ def run_design(args: argparse.Namespace) -> int:
     realisations = timed_stage(progress, "realisation variants",
                                lambda: realisation_summary(shipped, problem, design))
     design = design.with_(objective=dict(design.objective, realisations=realisations))
+    if shipped.X0_spec == "disturbance":
+        from fsf_opt.commands.loads_report import disturbance_objective
+
+        design = design.with_(objective=disturbance_objective(problem, design))
     path = write_artefacts(out, {"design.json": json_bytes(design.to_dict())})["design.json"]
     obj = design.objective
     chans = ", ".join(str(c) for c in design.channels)
@@ -118,6 +126,10 @@ def run_design(args: argparse.Namespace) -> int:
               + ("" if obj.get("stable", True) else "  (realised loop UNSTABLE: J = inf)"))
     for line in design_model_lines(design):
         print(line)
+    if shipped.X0_spec == "disturbance":
+        from fsf_opt.commands.loads_report import stationary_lines
+
+        print("\n".join(stationary_lines(design.objective)))
     for name, v in design.info["verification"].items():
         below = (f"; {v['below_floor']} pole(s) below the damping floor, least damping "
                  f"{v['least_damping']:.2g}") if v.get("below_floor") else ""

@@ -53,6 +53,7 @@ import numpy as np
 from fsf_opt._errors import FsfError, InputError, ProblemFileError
 from fsf_opt.model import problem_sections as ps
 from fsf_opt.model.calibration import Calibration, calibrate_cached
+from fsf_opt.model.loads import disturbance_covariance, parse_loads
 from fsf_opt.model.matrix_files import resolve_structure_files
 from fsf_opt.model.problem_sections import CALIBRATE, with_modal_damping
 from fsf_opt.model.rolloff import parse_rolloff
@@ -98,6 +99,7 @@ class Problem:
     path: str = ""
     uncertainty: Any = None  # fsf_opt.model.uncertainty.Uncertainty ([uncertainty], issue 9)
     design_modes: int | None = None  # [design_model] modes (fsf_opt.model.design_model)
+    loads: Any = None  # fsf_opt.model.loads.Loads ([disturbance] and [outputs]) or None
 
     @property
     def elastic_stiffness(self) -> np.ndarray:
@@ -259,7 +261,8 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
     if not isinstance(data, dict):
         raise ProblemFileError("a problem must be a TOML table")
     known = {"name", "title", "source", "structure", "calibration", "fractional", "weights",
-             "sensors", "baseline", "realisation", "family", "uncertainty", "design_model"}
+             "sensors", "baseline", "realisation", "family", "uncertainty", "design_model",
+             "disturbance", "outputs"}
     extra = set(data) - known
     if extra:
         raise ProblemFileError(f"unknown top-level key(s) {', '.join(sorted(extra))}; known: "
@@ -302,7 +305,8 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
                    sections=ps.sections(rsec.get("sections", 9)),
                    rolloff=parse_rolloff(rsec.get("rolloff")),
                    calibration=calib, source=str(data.get("source", "")), path=path,
-                   uncertainty=unc, design_modes=design_modes)
+                   uncertainty=unc, design_modes=design_modes,
+                   loads=parse_loads(data.get("disturbance"), data.get("outputs"), structure))
 
 
 def _structure(data: dict, base_dir: Path) -> tuple[Structure, Calibration | None]:
@@ -376,6 +380,8 @@ def initial_covariance(problem: Problem) -> np.ndarray:
     spec = problem.X0_spec
     if spec == "identity":
         return np.eye(2 * N)
+    if spec == "disturbance":  # the load's equivalent X0 (fsf_opt.model.loads.with_index)
+        return disturbance_covariance(problem)
     if spec == "modal":
         from scipy.linalg import eigh
 

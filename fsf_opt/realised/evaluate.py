@@ -85,7 +85,7 @@ def _modal_lqr(plant: Plant, Q, R, X0):
     from fsf_opt.realised.lqr_cost import LqrCost
     from fsf_opt.realised.lqr_modal import MODAL_LQR_STATES, modal_lqr_bracket
 
-    if plant.n < MODAL_LQR_STATES or plant.n_visco:
+    if plant.n < MODAL_LQR_STATES or plant.n_visco or plant.n_shaping:
         return None
     try:
         b = modal_lqr_bracket(plant.A, plant.B, Q, np.atleast_2d(R), X0, plant.N)
@@ -112,7 +112,8 @@ def lqr_value(problem: Problem) -> tuple[float, float]:
     if stored is not None:
         return stored
     n_plant = 2 * problem.structure.n_dof    # modal states (filter states come on top)
-    if _LQR_CACHE.get(problem) is not None or n_plant < lqr_store.STORE_STATES:
+    if (_LQR_CACHE.get(problem) is not None or n_plant < lqr_store.STORE_STATES
+            or problem.X0_spec == "disturbance"):  # the store's key omits the load
         cost = lqr_plant(problem)
         return float(cost.J), float(cost.J_error)
     key = lqr_store.problem_key(problem)

@@ -43,6 +43,11 @@ class Plant:
         ``[w; w'] = T xi[:2N]`` and its exact inverse.
     n_visco
         Number of states realising ``K_V D^b w``.
+    n_shaping
+        Number of ground-motion shaping-filter states (the last ones; only for the
+        disturbance index, :func:`fsf_opt.realised.h2_index.with_shaping_filter`).
+    load_cov
+        Their covariance ``Bs 2 pi S0 Bs'`` (the load's equivalent ``X0``) or ``None``.
     """
 
     A: np.ndarray
@@ -51,6 +56,8 @@ class Plant:
     T: np.ndarray
     T_inv: np.ndarray
     n_visco: int = 0
+    n_shaping: int = 0
+    load_cov: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -62,8 +69,12 @@ class Plant:
         return self._pad(block_congruence(self.T.T, Q, self.N))
 
     def covariance(self, X0: np.ndarray) -> np.ndarray:
-        """A covariance ``X0`` of ``x(0)`` in plant coordinates, ``blkdiag(T^-1 X0 T^-T, 0)``."""
-        return self._pad(block_congruence(self.T_inv, X0, self.N))
+        """A covariance ``X0`` of ``x(0)`` in plant coordinates, ``blkdiag(T^-1 X0 T^-T, 0)``
+        (plus the shaping-filter block ``load_cov`` of a disturbance index)."""
+        out = self._pad(block_congruence(self.T_inv, X0, self.N))
+        if self.load_cov is not None:
+            out[self.n - self.n_shaping:, self.n - self.n_shaping:] += self.load_cov
+        return out
 
     def _pad(self, X: np.ndarray) -> np.ndarray:
         out = np.zeros((self.n, self.n))
@@ -87,7 +98,18 @@ class Plant:
 
 def realised_plant(problem: Problem) -> Plant:
     """The problem's structure as an LTI plant in modal coordinates (viscoelastic term
-    realised)."""
+    realised; for the disturbance index with a ground-motion spectrum, its shaping filter
+    appended, :mod:`fsf_opt.realised.h2_index`)."""
+    plant = _structure_plant(problem)
+    if problem.X0_spec != "disturbance":
+        return plant
+    from fsf_opt.realised.h2_index import with_shaping_filter
+
+    return with_shaping_filter(problem, plant)
+
+
+def _structure_plant(problem: Problem) -> Plant:
+    """:func:`realised_plant` without a load's shaping filter."""
     s = problem.structure
     N = s.n_dof
     phi, sigma = modal_basis(problem)
