@@ -1,0 +1,169 @@
+"""Loads: the disturbance index J_d against closed forms, frequency integrals and long
+simulated records; bad input in [disturbance] and [outputs] and in record files."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from fsf_opt import InputError, ProblemFileError
+from fsf_opt.fractional.design import Design
+from fsf_opt.fractional.expanded import Channel
+from fsf_opt.model.loads import with_index
+from fsf_opt.model.problem import problem_from_dict
+from fsf_opt.realised.evaluate import lqr_bound, objective
+from fsf_opt.realised.ground_motion import load_psd, read_record, simulate_record, synthetic_record
+from fsf_opt.realised.h2_index import stationary_rms
+
+M1, K1, Z1, S0 = 2.0, 50.0, 0.05, 0.3
+
+
+def _sdof(**dist) -> dict:
+    return {"structure": {"kind": "matrices", "M": [[M1]], "K": [[K1]], "D": [[1.0]],
+                          "dof_labels": ["x"], "actuator_labels": ["u"]},
+            "weights": {"R": 1.0, "damping_ratio": Z1}, "sensors": {"candidates": ["x"]},
+            "disturbance": {"kind": "force", "pattern": {"x": 1.0}, "S0": S0, **dist},
+            "outputs": {"displacement": {"x": 1.0}, "force": {"u": 0.5}}}
+
+
+def _building(**dist) -> dict:
+    """Two storeys, 3 % damping, ground motion, an actuator at each floor."""
+    return {"structure": {"kind": "chain", "masses": [1.0, 1.0], "springs": [400.0, 300.0],
+                          "actuators": ["m1", "m2"]},
+            "weights": {"R": 1.0, "damping_ratio": 0.03},
+            "realisation": {"band": [0.1, 1000.0], "sections": 6},
+            "disturbance": {"kind": "ground", "spectrum": "kanai_tajimi", "S0": 0.02,
+                            "omega_g": 15.0, "zeta_g": 0.6, **dist},
+            "outputs": {"drift": [{"upper": "m1", "weight": 100.0},
+                                  {"upper": "m2", "lower": "m1", "weight": 50.0}],
+                        "acceleration": ["m2"], "force": {"m1": 1e-3, "m2": 2e-3}}}
+
+
+def test_sdof_white_force_closed_form():
+    """m x'' + c x' + k x = w (two-sided PSD S0): E[x^2] = pi S0 / (2 zeta omega^3 m^2);
+    with velocity feedback u = -g x' (c -> c + g): J_d = q pi S0 / (k c') + r g^2 pi S0 /
+    (m c'), through the accurate index of the realised loop."""
+    p = problem_from_dict(_sdof())
+    w = math.sqrt(K1 / M1)
+    free = stationary_rms(p)
+    assert free["outputs"]["x"] ** 2 == pytest.approx(math.pi * S0 / (2 * Z1 * w**3 * M1**2),
+                                                      rel=1e-10)
+    g = 3.0
+    design = Design(problem="sdof", method="lqr", channels=(Channel("x", 1),),
+                    gain=np.array([[g]]))
+    c = 2 * Z1 * w * M1 + g
+    expect = math.pi * S0 / (K1 * c) + 0.5 * g**2 * math.pi * S0 / (M1 * c)
+    obj = objective(with_index(p, "disturbance"), design)
+    assert obj["J"] == pytest.approx(expect, rel=1e-9)
+    assert stationary_rms(p, design)["J_d"] == pytest.approx(expect, rel=1e-8)
+    assert obj["J_lqr"] <= obj["J"] + obj["J_error"]
+
+
+def test_kanai_tajimi_index_matches_frequency_integral():
+    """Uncontrolled 2-storey building under Kanai-Tajimi ground motion: J_d (Lyapunov, on
+    the plant augmented with the shaping filter) equals int S_ag |H_z|^2 d omega."""
+    p = problem_from_dict(_building())
+    s = p.structure
+    om = np.linspace(-400.0, 400.0, 80001)
+    Sa = load_psd(p.loads.disturbance, om)
+    r = np.ones(2)
+    Cw = p.loads.outputs.Cw
+    q = p.loads.outputs.q
+    H = np.linalg.solve(-(om[:, None, None] ** 2) * s.M + 1j * om[:, None, None] * s.C + s.K,
+                        np.broadcast_to(-(s.M @ r), (om.size, 2))[..., None])[..., 0]
+    total = (np.abs(H @ Cw.T) ** 2 @ q) * Sa
+    integral = float(np.sum(total) * (om[1] - om[0]))
+    assert stationary_rms(p)["J_d"] == pytest.approx(integral, rel=2e-3)
+
+
+def test_kanai_tajimi_psd_formula():
+    p = problem_from_dict(_building())
+    wg, zg, w = 15.0, 0.6, np.array([0.0, 5.0, 15.0, 40.0])
+    expect = 0.02 * (wg**4 + 4 * zg**2 * wg**2 * w**2) / ((wg**2 - w**2) ** 2
+                                                          + 4 * zg**2 * wg**2 * w**2)
+    assert np.allclose(load_psd(p.loads.disturbance, w), expect, rtol=1e-12)
+
+
+def test_lqr_bound_below_designs_and_uncontrolled():
+    p = problem_from_dict(_building())
+    dp = with_index(p, "disturbance")
+    design = Design(problem="b", method="lqr", channels=(Channel("m1", 1), Channel("m2", 1)),
+                    gain=np.diag([5.0, 5.0]))
+    obj = objective(dp, design)
+    assert lqr_bound(dp) < obj["J"] < stationary_rms(p)["J_d"]
+    assert obj["J"] == pytest.approx(stationary_rms(p, design)["J_d"], rel=1e-7)
+
+
+def test_long_record_rms_matches_stationary():
+    """A 200 s stationary synthetic record: the RMS drift and force of the controlled
+    realised loop agree with the stationary (Lyapunov) values to a few per cent."""
+    p = problem_from_dict(_building())
+    design = Design(problem="b", method="lqr",
+                    channels=(Channel("m1", "1/2"), Channel("m2", 1)),
+                    gain=np.array([[20.0, 0.0], [0.0, 5.0]]))
+    st = stationary_rms(p, design)
+    t, a = synthetic_record(p.loads.disturbance, duration=200.0, dt=0.02, seed=3,
+                            omega_max=100.0)
+    res = simulate_record(p, design, t, a)
+    skip = t > 20.0                                 # past the start-up transient
+    for name, y in res["outputs"].items():
+        assert np.sqrt(np.mean(y[skip] ** 2)) == pytest.approx(st["outputs"][name], rel=0.05)
+    for name, u in res["force"].items():
+        assert np.sqrt(np.mean(u[skip] ** 2)) == pytest.approx(st["force"][name], rel=0.05)
+    acc = res["acceleration"]["m2"]
+    assert np.sqrt(np.mean(acc[skip] ** 2)) == pytest.approx(st["acceleration"]["m2"],
+                                                             rel=0.05)
+
+
+@pytest.mark.parametrize(("section", "change", "match"), [
+    ("disturbance", {"S0": -1.0}, "disturbance.S0"),
+    ("disturbance", {"omega_g": float("nan")}, "disturbance.omega_g"),
+    ("disturbance", {"zeta_g": -0.1}, "disturbance.zeta_g"),
+    ("disturbance", {"influence": ["q9"]}, "disturbance.influence"),
+    ("disturbance", {"spectrum": "pink"}, "disturbance.spectrum"),
+    ("disturbance", {"omega_f": 1.0}, "omega_f"),
+    ("outputs", {"drift": [{"upper": "m7"}]}, "outputs.drift"),
+    ("outputs", {"force": {"m1": 1.0}}, "outputs.force"),
+    ("outputs", {"acceleration": ["top"]}, "outputs.acceleration"),
+])
+def test_bad_sections_name_the_field(section, change, match):
+    data = _building()
+    data[section] = dict(data[section], **change)
+    with pytest.raises((InputError, ProblemFileError), match=match):
+        problem_from_dict(data)
+
+
+def test_bad_force_pattern_shape():
+    data = _sdof()
+    data["disturbance"]["pattern"] = [[1.0], [2.0]]
+    with pytest.raises(InputError, match="disturbance.pattern"):
+        problem_from_dict(data)
+
+
+def test_index_disturbance_needs_the_sections():
+    data = _sdof()
+    del data["disturbance"], data["outputs"]
+    with pytest.raises(InputError, match="--index disturbance"):
+        with_index(problem_from_dict(data), "disturbance")
+
+
+@pytest.mark.parametrize(("text", "match"), [
+    ("0 0.1\n0.01 nan\n", "NaN"),
+    ("0 0.1\n0.02 0.2\n0.01 0.3\n", "not increasing"),
+    ("0 0.1 3\n", "columns"),
+    ("0 0.1\n", "at least 2 rows"),
+])
+def test_bad_record_files(tmp_path, text, match):
+    f = tmp_path / "rec.txt"
+    f.write_text(text)
+    with pytest.raises(InputError, match=match):
+        read_record(f)
+
+
+def test_record_file_reads(tmp_path):
+    f = tmp_path / "rec.csv"
+    f.write_text("# t, a\n0, 0.0\n0.01, 0.5\n0.02, -0.25\n")
+    t, a = read_record(f)
+    assert t.tolist() == [0.0, 0.01, 0.02] and a.tolist() == [0.0, 0.5, -0.25]
