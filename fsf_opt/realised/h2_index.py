@@ -12,10 +12,10 @@ existing solver (the accurate index with its error bound, its gradient, the NLP,
 sensor selection, the full-state bound ``J_lqr = trace(S X0)``) therefore serves the
 disturbance index unchanged once the problem carries ``Q``, ``R``, ``X0`` of ``J_d``
 (:func:`fsf_opt.model.loads.with_index`) and the realised plant carries the
-ground-motion shaping filter (:func:`with_shaping_filter`).  The filter's states are
-uncontrollable by ``u``; the CARE of the augmented plant is the full-information H2
-optimum (it feeds the filter states forward), so ``J_lqr`` bounds every causal
-controller, the output-feedback designs included.
+ground-motion shaping filter (:func:`fsf_opt.realised.plant.with_shaping_filter`).  The
+filter's states are uncontrollable by ``u``; the CARE of the augmented plant is the
+full-information H2 optimum (it feeds the filter states forward), so ``J_lqr`` bounds
+every causal controller, the output-feedback designs included.
 
 A single-DOF oscillator ``m x'' + c x' + k x = w`` (``c = 2 zeta omega m``) has
 ``E[x^2] = pi S0 / (k c) = pi S0 / (2 zeta omega^3 m^2)``.
@@ -26,32 +26,11 @@ from __future__ import annotations
 import numpy as np
 from scipy.linalg import solve_continuous_lyapunov
 
-from fsf_opt.model.loads import shaping_filter, with_index
-from fsf_opt.model.normal_modes import modal_basis
+from fsf_opt.model.loads import with_index
 from fsf_opt.model.problem import Problem, initial_covariance
 from fsf_opt.realised.plant import Plant
 
-__all__ = ["output_maps", "stationary_rms", "with_shaping_filter"]
-
-
-def with_shaping_filter(problem: Problem, plant: Plant) -> Plant:
-    """``plant`` with the ground-motion shaping filter of ``problem.loads`` appended (its
-    output ``a_g`` enters as the force ``E a_g = -M r a_g``), or ``plant`` itself for a white
-    spectrum.  The filter's covariance block is ``Bs 2 pi S0 Bs'``."""
-    d = problem.loads.disturbance
-    filt = shaping_filter(d)
-    if filt is None:
-        return plant
-    As, Bs, Cs = filt
-    N, n, ns = plant.N, plant.n, As.shape[0]
-    phi, _ = modal_basis(problem)
-    A = np.zeros((n + ns, n + ns))
-    A[:n, :n] = plant.A
-    A[n:, n:] = As
-    A[N:2 * N, n:] = (phi.T @ d.E) @ Cs
-    B = np.vstack([plant.B, np.zeros((ns, plant.B.shape[1]))])
-    return Plant(A=A, B=B, N=N, T=plant.T, T_inv=plant.T_inv, n_visco=plant.n_visco,
-                 n_shaping=ns, load_cov=d.intensity * (Bs @ Bs.T))
+__all__ = ["output_maps", "stationary_rms"]
 
 
 def output_maps(problem: Problem, plant: Plant) -> dict:

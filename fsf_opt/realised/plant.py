@@ -25,6 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from fsf_opt.fractional.expanded import Channel
+from fsf_opt.model.loads import shaping_filter
 from fsf_opt.model.normal_modes import block_congruence, modal_basis, modal_state_space
 from fsf_opt.model.problem import Problem
 
@@ -45,7 +46,7 @@ class Plant:
         Number of states realising ``K_V D^b w``.
     n_shaping
         Number of ground-motion shaping-filter states (the last ones; only for the
-        disturbance index, :func:`fsf_opt.realised.h2_index.with_shaping_filter`).
+        disturbance index, :func:`with_shaping_filter`).
     load_cov
         Their covariance ``Bs 2 pi S0 Bs'`` (the load's equivalent ``X0``) or ``None``.
     """
@@ -99,12 +100,10 @@ class Plant:
 def realised_plant(problem: Problem) -> Plant:
     """The problem's structure as an LTI plant in modal coordinates (viscoelastic term
     realised; for the disturbance index with a ground-motion spectrum, its shaping filter
-    appended, :mod:`fsf_opt.realised.h2_index`)."""
+    appended, :func:`with_shaping_filter`)."""
     plant = _structure_plant(problem)
     if problem.X0_spec != "disturbance":
         return plant
-    from fsf_opt.realised.h2_index import with_shaping_filter
-
     return with_shaping_filter(problem, plant)
 
 
@@ -141,3 +140,23 @@ def _structure_plant(problem: Problem) -> Plant:
         Aa[N:2 * N, i0:i0 + nf] -= np.outer(PhiT_KV[:, j], f.C[0])
         Aa[N:2 * N, : 2 * N] -= f.D[0, 0] * np.outer(PhiT_KV[:, j], src)
     return Plant(A=Aa, B=Ba, N=N, T=T, T_inv=T_inv, n_visco=nf * dofs.size)
+
+
+def with_shaping_filter(problem: Problem, plant: Plant) -> Plant:
+    """``plant`` with the ground-motion shaping filter of ``problem.loads`` appended (its
+    output ``a_g`` enters as the force ``E a_g = -M r a_g``), or ``plant`` itself for a white
+    spectrum.  The filter's covariance block is ``Bs 2 pi S0 Bs'``."""
+    d = problem.loads.disturbance
+    filt = shaping_filter(d)
+    if filt is None:
+        return plant
+    As, Bs, Cs = filt
+    N, n, ns = plant.N, plant.n, As.shape[0]
+    phi, _ = modal_basis(problem)
+    A = np.zeros((n + ns, n + ns))
+    A[:n, :n] = plant.A
+    A[n:, n:] = As
+    A[N:2 * N, n:] = (phi.T @ d.E) @ Cs
+    B = np.vstack([plant.B, np.zeros((ns, plant.B.shape[1]))])
+    return Plant(A=A, B=B, N=N, T=plant.T, T_inv=plant.T_inv, n_visco=plant.n_visco,
+                 n_shaping=ns, load_cov=d.intensity * (Bs @ Bs.T))
