@@ -113,6 +113,9 @@ def build_parser() -> argparse.ArgumentParser:
     from fsf_opt.commands.implement import add_arguments as _add_implement
 
     _add_implement(sub)
+    from fsf_opt.commands.loads import add_arguments as _add_loads
+
+    _add_loads(sub)
     return p
 
 
