@@ -167,3 +167,29 @@ def test_record_file_reads(tmp_path):
     f.write_text("# t, a\n0, 0.0\n0.01, 0.5\n0.02, -0.25\n")
     t, a = read_record(f)
     assert t.tolist() == [0.0, 0.01, 0.02] and a.tolist() == [0.0, 0.5, -0.25]
+
+
+def test_record_response_ignores_the_index_view():
+    """The record drives the structure directly: the loop of the disturbance view (with
+    the idle shaping-filter states) responds exactly as the initial-index loop."""
+    p = problem_from_dict(_building())
+    design = Design(problem="b", method="lqr", channels=(Channel("m1", "1/2"),),
+                    gain=np.array([[10.0], [0.0]]))
+    t, a = synthetic_record(p.loads.disturbance, duration=5.0, dt=0.02, seed=1,
+                            envelope=(0.5, 2.0, 0.5))
+    r0 = simulate_record(p, design, t, a)
+    r1 = simulate_record(with_index(p, "disturbance"), design, t, a)
+    for group in ("outputs", "acceleration", "force"):
+        for k, v in r0[group].items():
+            assert np.allclose(r1[group][k], v, rtol=1e-9, atol=1e-12 * np.max(np.abs(v)))
+    assert np.max(np.abs(r0["force"]["m1"])) > 0
+
+
+def test_clough_penzien_psd_formula():
+    p = problem_from_dict(_building(spectrum="clough_penzien", omega_f=1.5, zeta_f=0.6))
+    wg, zg, wf, zf = 15.0, 0.6, 1.5, 0.6
+    w = np.array([0.3, 1.5, 5.0, 15.0, 40.0])
+    kt = 0.02 * (wg**4 + 4 * zg**2 * wg**2 * w**2) / ((wg**2 - w**2) ** 2
+                                                      + 4 * zg**2 * wg**2 * w**2)
+    hp = w**4 / ((wf**2 - w**2) ** 2 + 4 * zf**2 * wf**2 * w**2)
+    assert np.allclose(load_psd(p.loads.disturbance, w), kt * hp, rtol=1e-12)

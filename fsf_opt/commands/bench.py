@@ -206,15 +206,17 @@ def bench_plot(rows: list[dict]) -> bytes:
 
 
 def run_rows(problems: list[str], *, progress: bool = True, plots: dict | None = None,
-             scheduler: str | None = None) -> list[dict]:
+             scheduler: str | None = None, index: str = "initial") -> list[dict]:
     """Every (problem, method) row, with a progress bar; with a dict ``plots``, also the
     time-response plot of each problem's certified designs (``responses_PROBLEM.png``:
-    PNG bytes added to ``plots``)."""
+    PNG bytes added to ``plots``; with ``index = "disturbance"`` also their load table and
+    plot, ``loads_PROBLEM.md``, ``loads_PROBLEM.png``)."""
     import tempfile
 
+    from fsf_opt.model.loads import with_index
     from fsf_opt.model.problem import load_problem
 
-    loaded = [load_problem(p) for p in problems]
+    loaded = [with_index(load_problem(p), index) for p in problems]
     jobs = [(p, m) for p in loaded for m in applicable_methods(p)]
     bar = ProgressBar(len(jobs), "bench", enabled=progress)
     rows = []
@@ -233,6 +235,10 @@ def run_rows(problems: list[str], *, progress: bool = True, plots: dict | None =
             for r in rows:
                 if r["problem"] == name:
                     r["responses_png"] = fname
+            if index == "disturbance":
+                from fsf_opt.commands.loads import bench_loads
+
+                plots.update(bench_loads(p, ds, rows))
     return rows
 
 
@@ -278,14 +284,18 @@ def run_bench(args: argparse.Namespace) -> int:
         raise InputError("`--nlp-max-dof` applies to `bench --scale` only")
     t0 = time.perf_counter()
     plots: dict = {}
+    index = getattr(args, "index", "initial")
     rows = run_rows(list(args.problems) or list(DEFAULT_PROBLEMS),
                     progress=not getattr(args, "quiet", False), plots=plots,
-                    scheduler=args.scheduler)
+                    scheduler=args.scheduler, index=index)
     wall = time.perf_counter() - t0
     table = markdown_table(rows)
     names = " ".join(args.problems) or "(default: " + ", ".join(DEFAULT_PROBLEMS) + ")"
-    header = (f"# fsf-opt bench\n\nCommand: `fsf-opt bench {' '.join(args.problems)}` "
+    flag = " --index disturbance" if index == "disturbance" else ""
+    header = (f"# fsf-opt bench\n\nCommand: `fsf-opt bench {' '.join(args.problems)}{flag}` "
               f"{'' if args.problems else names}; total wall time {wall:.1f} s.\n\n")
+    table += "".join(f"\n## Loads: {k[6:-3]}\n\n{plots.pop(k)}" for k in sorted(plots)
+                     if k.startswith("loads_") and k.endswith(".md"))
     write_artefacts(out, {"bench.md": header + table, "bench.csv": _csv(rows),
                           "bench.json": json_bytes({"rows": rows, "wall_s": wall}),
                           "bench.png": bench_plot(rows), **plots})

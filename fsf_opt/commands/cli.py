@@ -207,6 +207,8 @@ def _add_bench(sub) -> None:
     sp.add_argument("--scheduler", default=None,
                     help="Dask scheduler of the nlp subset sweeps: threads (default), "
                          "processes, serial, or an address tcp://HOST:PORT")
+    sp.add_argument("--index", choices=("initial", "disturbance"), default="initial",
+                    help="the index every method optimises and J/J_lqr reports (design --index)")
     sp.set_defaults(func=_cmd_bench)
 
 

@@ -83,12 +83,10 @@ def _ratios(ctrl: dict, free: dict) -> dict:
 
 def run_loads(args: argparse.Namespace) -> int:
     """CLI handler: 0 on success."""
-    from fsf_opt.commands.loads_report import stationary_summary
     from fsf_opt.fractional.design import Design
     from fsf_opt.model.problem import load_problem
-    from fsf_opt.realised.ground_motion import read_record, simulate_record, synthetic_record
+    from fsf_opt.realised.ground_motion import read_record, synthetic_record
     from fsf_opt.realised.load_plot import plot_load_responses
-    from fsf_opt.realised.variants import design_realisation
 
     env = _check(args)
     designs = [Design.read(p) for p in args.designs]
@@ -110,22 +108,11 @@ def run_loads(args: argparse.Namespace) -> int:
                                 seed=args.seed, envelope=env)
         source = {"synthetic": True, "seed": args.seed, "duration": args.duration,
                   "dt": args.dt, "envelope": env}
-    runs = {"uncontrolled": simulate_record(shipped, None, t, a)}
-    free = _metrics(runs["uncontrolled"])
-    report = {"problem": shipped.name, "record": source, "uncontrolled": free, "designs": []}
-    for path, d in zip(args.designs, designs, strict=True):
-        problem = design_realisation(shipped, d)
-        key = f"{d.method} ({Path(path).name})" if any(
-            e.method == d.method for e in designs if e is not d) else d.method
-        runs[key] = simulate_record(problem, d, t, a)
-        m = _metrics(runs[key])
-        verdicts = {k: v.get("verdict") for k, v in
-                    (d.info.get("verification") or {}).items()}
-        report["designs"].append({
-            "label": key, "design": str(path), "index": d.objective.get("index", "initial"),
-            "ratio_J": d.objective.get("ratio"), "time_history": m,
-            "ratios": _ratios(m, free), "verdicts": verdicts,
-            "stationary": stationary_summary(problem, d)["ratio"]})
+    labels = [f"{d.method} ({Path(p).name})" if sum(e.method == d.method for e in designs) > 1
+              else d.method for p, d in zip(args.designs, designs, strict=True)]
+    report, runs = compare_loads(shipped, [(lab, str(p), d) for lab, p, d in
+                                           zip(labels, args.designs, designs, strict=True)],
+                                 (t, a), source)
     png = plot_load_responses((t, a), runs, title=f"{shipped.name}: response to the load")
     md = "\n".join(format_table(report)) + "\n"
     paths = write_artefacts(out, {"loads.json": json_bytes(report), "loads.md": md,
@@ -133,6 +120,60 @@ def run_loads(args: argparse.Namespace) -> int:
     print(md, end="")
     print(f"wrote {paths['loads.json']}, {paths['loads.md'].name}, {paths['loads.png'].name}")
     return 0
+
+
+#: The synthetic record of ``fsf-opt loads`` and ``bench --index disturbance`` by default.
+DEFAULT_RECORD = {"seed": 0, "duration": 30.0, "dt": 0.01, "envelope": (2.0, 12.0, 0.3)}
+
+
+def bench_loads(problem, designs: dict, rows: list[dict]) -> dict[str, bytes | str]:
+    """``bench --index disturbance``: the loads table (``loads_NAME.md``) and plot
+    (``loads_NAME.png``) of a problem's certified bench designs under the default record,
+    with the bench rows' verdicts."""
+    from fsf_opt.realised.ground_motion import synthetic_record
+    from fsf_opt.realised.load_plot import plot_load_responses
+
+    rec = DEFAULT_RECORD
+    t, a = synthetic_record(problem.loads.disturbance, duration=rec["duration"], dt=rec["dt"],
+                            seed=rec["seed"], envelope=rec["envelope"])
+    verdict = {r["method"]: r for r in rows if r["problem"] == problem.name}
+    entries = []
+    for method, d in designs.items():
+        v = verdict.get(method, {})
+        info = dict(d.info, verification={k: {"verdict": v.get(k)} for k in ("ideal",
+                                                                             "realised")})
+        entries.append((method, "", d.with_(info=info)))
+    report, runs = compare_loads(problem, entries, (t, a), dict(rec, synthetic=True))
+    stem = problem.name.replace(":", "_")
+    return {f"loads_{stem}.md": "\n".join(format_table(report)) + "\n",
+            f"loads_{stem}.png": plot_load_responses((t, a), runs, title=f"{problem.name}: "
+                                                     "response to the load")}
+
+
+def compare_loads(problem, entries, record: tuple[np.ndarray, np.ndarray],
+                  source: dict) -> tuple[dict, dict]:
+    """Time histories of the uncontrolled structure and of every ``(label, path, design)``
+    of ``entries`` under ``record``: ``(report, runs)``, the report as ``loads.json``
+    holds it and the simulated responses by label."""
+    from fsf_opt.commands.loads_report import stationary_summary
+    from fsf_opt.realised.ground_motion import simulate_record
+    from fsf_opt.realised.variants import design_realisation
+
+    t, a = record
+    runs = {"uncontrolled": simulate_record(problem, None, t, a)}
+    free = _metrics(runs["uncontrolled"])
+    report = {"problem": problem.name, "record": source, "uncontrolled": free, "designs": []}
+    for label, path, d in entries:
+        own = design_realisation(problem, d)
+        runs[label] = simulate_record(own, d, t, a)
+        m = _metrics(runs[label])
+        verdicts = {k: v.get("verdict") for k, v in (d.info.get("verification") or {}).items()}
+        report["designs"].append({
+            "label": label, "design": path, "index": d.objective.get("index", "initial"),
+            "ratio_J": d.objective.get("ratio"), "time_history": m,
+            "ratios": _ratios(m, free), "verdicts": verdicts,
+            "stationary": stationary_summary(own, d)["ratio"]})
+    return report, runs
 
 
 def format_table(report: dict) -> list[str]:

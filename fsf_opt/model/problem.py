@@ -32,6 +32,9 @@ A problem file has the sections (all documented in the README and in
 ``[family]``
     ``parameter``, ``default``, ``min``, ``max`` (at most 1000) of a parametrised
     problem, selected as ``NAME:N``.
+``[disturbance]``, ``[outputs]``
+    A stochastic load and the responses of the disturbance index ``J_d``
+    (:mod:`fsf_opt.model.loads`, docs/loads.md).
 
 Orders: every order of a problem (``structure.b``, ``sensors.orders``,
 ``baseline.orders``) must be a multiple of the base order ``1/n`` (``fractional.n``,
