@@ -169,17 +169,33 @@ def compare_loads(problem, entries, record: tuple[np.ndarray, np.ndarray],
         m = _metrics(runs[label])
         verdicts = {k: v.get("verdict") for k, v in (d.info.get("verification") or {}).items()}
         report["designs"].append({
-            "label": label, "design": path, "index": d.objective.get("index", "initial"),
+            "label": label, "design": path, "index": _index(d),
             "ratio_J": d.objective.get("ratio"), "time_history": m,
             "ratios": _ratios(m, free), "verdicts": verdicts,
             "stationary": stationary_summary(own, d)["ratio"]})
     return report, runs
 
 
+def _index(design) -> str:
+    """The index a design was optimised for (``objective.X0`` names the disturbance one)."""
+    obj = design.objective
+    return obj.get("index") or ("disturbance" if obj.get("X0") == "disturbance" else "initial")
+
+
+def _record_text(source: dict) -> str:
+    if "file" in source:
+        return f"file {source['file']}"
+    env = source.get("envelope")
+    shape = "stationary" if env is None else (
+        f"envelope (t/{env[0]:g})^2, 1 to {env[1]:g} s, exp(-{env[2]:g} (t - {env[1]:g}))")
+    return (f"synthetic from the [disturbance] spectrum, seed {source['seed']}, "
+            f"{source['duration']:g} s at dt {source['dt']:g} s, {shape}")
+
+
 def format_table(report: dict) -> list[str]:
     """Markdown table: per design, max over outputs (drifts, displacements) and over
     accelerations of the peak and RMS ratios, the peak control force and the verdicts."""
-    rows = [f"Problem `{report['problem']}`, record {report['record']}.", "",
+    rows = [f"Problem `{report['problem']}`; record: {_record_text(report['record'])}.", "",
             "| method | index | J/J_lqr | peak drift/disp ratio | RMS drift/disp ratio "
             "| peak acc ratio | RMS acc ratio | stationary RMS drift/disp ratio | peak force "
             "| ideal | realised |",
