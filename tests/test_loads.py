@@ -193,3 +193,25 @@ def test_clough_penzien_psd_formula():
                                                       + 4 * zg**2 * wg**2 * w**2)
     hp = w**4 / ((wf**2 - w**2) ** 2 + 4 * zf**2 * wf**2 * w**2)
     assert np.allclose(load_psd(p.loads.disturbance, w), kt * hp, rtol=1e-12)
+
+
+def test_disturbance_index_gradient_matches_finite_differences():
+    """dJ_d/dF of the realised loop augmented with the Kanai-Tajimi filter (rank-one X0
+    on the filter states) against central differences."""
+    from fsf_opt.realised.evaluate import realised_loop
+    from fsf_opt.realised.performance import closed_loop_cost
+
+    dp = with_index(problem_from_dict(_building()), "disturbance")
+    loop = realised_loop(dp, (Channel("m1", "1/2"), Channel("m2", 1)))
+    F = np.array([[20.0, 1.0], [-2.0, 5.0]])
+    cost = closed_loop_cost(loop.A, loop.B, loop.C, F, loop.Q, loop.R, loop.X0, gradient=True)
+    fd = np.zeros_like(F)
+    for i in range(F.shape[0]):
+        for j in range(F.shape[1]):
+            h = 1e-5 * max(1.0, abs(F[i, j]))
+            E = np.zeros_like(F)
+            E[i, j] = h
+            Jp = closed_loop_cost(loop.A, loop.B, loop.C, F + E, loop.Q, loop.R, loop.X0).J
+            Jm = closed_loop_cost(loop.A, loop.B, loop.C, F - E, loop.Q, loop.R, loop.X0).J
+            fd[i, j] = (Jp - Jm) / (2 * h)
+    assert np.allclose(cost.gradient, fd, rtol=1e-5, atol=1e-9 * abs(cost.J))
