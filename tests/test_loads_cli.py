@@ -71,6 +71,7 @@ def test_design_disturbance_index_and_loads(tmp_path, capsys):
     assert set(row["ratios"]["outputs"]) == {"m1-ground", "m2-m1"}
     assert (rep / "loads.png").read_bytes()[:4] == b"\x89PNG"
     assert "| lqr | disturbance |" in (rep / "loads.md").read_text()
+    assert row["ratio_J_d"] == pytest.approx(obj["ratio"], rel=1e-6)
 
 
 @pytest.mark.parametrize(("S0", "match"), [("-0.5", "disturbance.S0"),

@@ -156,6 +156,8 @@ def compare_loads(problem, entries, record: tuple[np.ndarray, np.ndarray],
     of ``entries`` under ``record``: ``(report, runs)``, the report as ``loads.json``
     holds it and the simulated responses by label."""
     from fsf_opt.commands.loads_report import stationary_summary
+    from fsf_opt.model.loads import with_index
+    from fsf_opt.realised.evaluate import lqr_bound
     from fsf_opt.realised.ground_motion import simulate_record
     from fsf_opt.realised.variants import design_realisation
 
@@ -168,11 +170,13 @@ def compare_loads(problem, entries, record: tuple[np.ndarray, np.ndarray],
         runs[label] = simulate_record(own, d, t, a)
         m = _metrics(runs[label])
         verdicts = {k: v.get("verdict") for k, v in (d.info.get("verification") or {}).items()}
+        st = stationary_summary(own, d)
+        J_d, J_d_lqr = st["controlled"]["J_d"], lqr_bound(with_index(own, "disturbance"))
         report["designs"].append({
             "label": label, "design": path, "index": _index(d),
-            "ratio_J": d.objective.get("ratio"), "time_history": m,
-            "ratios": _ratios(m, free), "verdicts": verdicts,
-            "stationary": stationary_summary(own, d)["ratio"]})
+            "ratio_J": d.objective.get("ratio"), "J_d": J_d, "J_d_lqr": J_d_lqr,
+            "ratio_J_d": J_d / J_d_lqr, "time_history": m, "ratios": _ratios(m, free),
+            "verdicts": verdicts, "stationary": st["ratio"]})
     return report, runs
 
 
@@ -196,7 +200,7 @@ def format_table(report: dict) -> list[str]:
     """Markdown table: per design, max over outputs (drifts, displacements) and over
     accelerations of the peak and RMS ratios, the peak control force and the verdicts."""
     rows = [f"Problem `{report['problem']}`; record: {_record_text(report['record'])}.", "",
-            "| method | index | J/J_lqr | peak drift/disp ratio | RMS drift/disp ratio "
+            "| method | designed for | J_d/J_d,lqr | peak drift/disp ratio | RMS drift/disp ratio "
             "| peak acc ratio | RMS acc ratio | stationary RMS drift/disp ratio | peak force "
             "| ideal | realised |",
             "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -209,14 +213,14 @@ def format_table(report: dict) -> list[str]:
         r = d["ratios"]
         st = d["stationary"]["outputs"]
         peak_f = max((v["peak"] for v in d["time_history"]["force"].values()), default=0.0)
-        ratio = d["ratio_J"]
-        rows.append(f"| {d['label']} | {d['index']} | "
-                    f"{'n/a' if ratio is None else f'{ratio:.4g}'} | "
+        rows.append(f"| {d['label']} | {d['index']} | {d['ratio_J_d']:.4g} | "
                     f"{worst(r['outputs'], 'peak')} | {worst(r['outputs'], 'rms')} | "
                     f"{worst(r['acceleration'], 'peak')} | {worst(r['acceleration'], 'rms')} | "
                     f"{max(st.values()):.3f} | {peak_f:.4g} | "
                     f"{d['verdicts'].get('ideal', 'n/a')} | "
                     f"{d['verdicts'].get('realised', 'n/a')} |")
-    rows += ["", "Ratios are controlled / uncontrolled, the largest over the outputs of "
-             "[outputs] (drifts and displacements) and over its absolute accelerations."]
+    rows += ["", "J_d/J_d,lqr: the stationary index under the load over its full-information "
+             "H2 bound. Ratios are controlled / uncontrolled, the largest over the outputs of "
+             "[outputs] (drifts and displacements) and over its absolute accelerations; peak "
+             "force: the largest actuator force of the record."]
     return rows
