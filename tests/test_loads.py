@@ -142,6 +142,14 @@ def test_bad_force_pattern_shape():
         problem_from_dict(data)
 
 
+def test_index_disturbance_refuses_a_design_model():
+    import dataclasses
+
+    p = dataclasses.replace(problem_from_dict(_building()), design_modes=1)
+    with pytest.raises(InputError, match="design_model"):
+        with_index(p, "disturbance")
+
+
 def test_index_disturbance_needs_the_sections():
     data = _sdof()
     del data["disturbance"], data["outputs"]
