@@ -223,3 +223,16 @@ def test_disturbance_index_gradient_matches_finite_differences():
             Jm = closed_loop_cost(loop.A, loop.B, loop.C, F - E, loop.Q, loop.R, loop.X0).J
             fd[i, j] = (Jp - Jm) / (2 * h)
     assert np.allclose(cost.gradient, fd, rtol=1e-5, atol=1e-9 * abs(cost.J))
+
+
+def test_initial_view_undoes_the_disturbance_view():
+    from fsf_opt.model.loads import initial_view
+    from fsf_opt.realised.plant import realised_plant
+
+    p = problem_from_dict(_building())
+    dp = with_index(p, "disturbance")
+    assert realised_plant(dp).n == realised_plant(p).n + 2       # Kanai-Tajimi states
+    back = initial_view(dp)
+    assert back.X0_spec == p.X0_spec and np.array_equal(back.Q, p.Q)
+    assert np.array_equal(back.R, p.R) and realised_plant(back).n == realised_plant(p).n
+    assert with_index(dp, "disturbance") is dp and initial_view(p) is p

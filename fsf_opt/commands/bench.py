@@ -52,6 +52,7 @@ def bench_row(problem, method: str, scheduler: str | None = None
     become rows, not crashes.
 
     Returns the row and the design (``None`` if the design failed)."""
+    from fsf_opt.model.loads import initial_view
     from fsf_opt.optimise.methods import make_design
     from verification.design import certify_design
 
@@ -69,7 +70,7 @@ def bench_row(problem, method: str, scheduler: str | None = None
                    note=f"design failed: {exc}")
         return row, None
     t1, c1 = time.perf_counter(), time.process_time()
-    cert = certify_design(problem, design, loop="both")
+    cert = certify_design(initial_view(problem), design, loop="both")  # the loop, no load
     ideal, real = cert.loops["ideal"], cert.loops["realised"]
     modes = [dict(m, loop=k) for k, ms in cert.unstable_modes.items() for m in ms]
     worst = max(modes, key=lambda m: m["growth_rate"]) if modes else None

@@ -48,7 +48,11 @@ def run_certify(args: argparse.Namespace) -> int:
                           min_damping=getattr(args, "min_damping", None),
                           robust_cpu=getattr(args, "robust_cpu", 60.0))
     if args.loop in ("realised", "both"):
-        cert = _with_realisations(cert, shipped, problem, design)
+        from fsf_opt.model.loads import index_of, with_index
+
+        index = index_of(design.objective)  # J/J_lqr of the index the design was made for
+        cert = _with_realisations(cert, with_index(shipped, index), with_index(problem, index),
+                                  design)
     paths = write_report(cert, out, design_path=str(design_file))
     head = f"{problem.name} ({design.method}): {cert.verdict.upper()}"
     if cert.robust is not None and cert.verdict == "certified":

@@ -84,11 +84,13 @@ def check_robust_options(args: argparse.Namespace) -> None:
 def run_design(args: argparse.Namespace) -> int:
     """CLI handler: returns 0 on success (errors propagate as FsfError)."""
     check_design_options(args)
-    shipped = with_index(load_problem(args.problem), getattr(args, "index", "initial"))
+    loaded, index = load_problem(args.problem), getattr(args, "index", "initial")
+    shipped = with_index(loaded, index)
     rolloff = getattr(args, "rolloff", None)
-    problem = override_realisation(shipped, getattr(args, "band", None),
-                                   getattr(args, "sections", None),
-                                   ... if rolloff is None else rolloff)
+    base = override_realisation(loaded, getattr(args, "band", None),
+                                getattr(args, "sections", None),
+                                ... if rolloff is None else rolloff)
+    problem = with_index(base, index)  # the index every method optimises
     out = Path(args.out) if args.out else check_output_dir(default_out(problem.name,
                                                                        args.method))
     progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
@@ -108,7 +110,7 @@ def run_design(args: argparse.Namespace) -> int:
                              validate=args.validate, scheduler=args.scheduler,
                              progress=progress)
     verification = timed_stage(progress, "certificates of the ideal and realised loops",
-                               lambda: verification_summary(problem, design))
+                               lambda: verification_summary(base, design))
     design = design.with_(info=dict(design.info, verification=verification))
     realisations = timed_stage(progress, "realisation variants",
                                lambda: realisation_summary(shipped, problem, design))

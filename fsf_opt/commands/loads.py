@@ -156,7 +156,7 @@ def compare_loads(problem, entries, record: tuple[np.ndarray, np.ndarray],
     of ``entries`` under ``record``: ``(report, runs)``, the report as ``loads.json``
     holds it and the simulated responses by label."""
     from fsf_opt.commands.loads_report import stationary_summary
-    from fsf_opt.model.loads import with_index
+    from fsf_opt.model.loads import index_of, with_index
     from fsf_opt.realised.evaluate import lqr_bound
     from fsf_opt.realised.ground_motion import simulate_record
     from fsf_opt.realised.variants import design_realisation
@@ -173,17 +173,11 @@ def compare_loads(problem, entries, record: tuple[np.ndarray, np.ndarray],
         st = stationary_summary(own, d)
         J_d, J_d_lqr = st["controlled"]["J_d"], lqr_bound(with_index(own, "disturbance"))
         report["designs"].append({
-            "label": label, "design": path, "index": _index(d),
+            "label": label, "design": path, "index": index_of(d.objective),
             "ratio_J": d.objective.get("ratio"), "J_d": J_d, "J_d_lqr": J_d_lqr,
             "ratio_J_d": J_d / J_d_lqr, "time_history": m, "ratios": _ratios(m, free),
             "verdicts": verdicts, "stationary": st["ratio"]})
     return report, runs
-
-
-def _index(design) -> str:
-    """The index a design was optimised for (``objective.X0`` names the disturbance one)."""
-    obj = design.objective
-    return obj.get("index") or ("disturbance" if obj.get("X0") == "disturbance" else "initial")
 
 
 def _record_text(source: dict) -> str:

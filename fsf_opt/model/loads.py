@@ -44,8 +44,8 @@ import numpy as np
 
 from fsf_opt._errors import InputError, ProblemFileError
 
-__all__ = ["Disturbance", "Loads", "Outputs", "disturbance_covariance", "parse_loads",
-           "shaping_filter", "with_index"]
+__all__ = ["Disturbance", "Loads", "Outputs", "disturbance_covariance", "index_of",
+           "initial_view", "parse_loads", "shaping_filter", "with_index"]
 
 SPECTRA = {"white": (), "kanai_tajimi": ("omega_g", "zeta_g"),
            "clough_penzien": ("omega_g", "zeta_g", "omega_f", "zeta_f")}
@@ -89,10 +89,12 @@ class Outputs:
 
 @dataclass(frozen=True, kw_only=True)
 class Loads:
-    """``[disturbance]`` and ``[outputs]`` of a problem."""
+    """``[disturbance]`` and ``[outputs]`` of a problem (``initial``: the problem's own
+    ``(Q, R, X0_spec)`` in its disturbance view, :func:`with_index`)."""
 
     disturbance: Disturbance
     outputs: Outputs
+    initial: tuple | None = None
 
 
 def _number(value: Any, name: str, *, positive: bool = True) -> float:
@@ -330,5 +332,26 @@ def with_index(problem, index: str):
     out = loads.outputs
     Q = np.zeros((2 * N, 2 * N))
     Q[:N, :N] = out.Cw.T @ (out.q[:, None] * out.Cw)
+    if problem.X0_spec == "disturbance":
+        return problem
     R = problem.R if out.R is None else out.R
-    return replace(problem, Q=Q, R=R, X0_spec="disturbance")
+    return replace(problem, Q=Q, R=R, X0_spec="disturbance", loads=replace(
+        loads, initial=(problem.Q, problem.R, problem.X0_spec)))
+
+
+def initial_view(problem):
+    """The problem of a disturbance view with its own weights and ``X0`` back (no shaping
+    filter in its realised plant): the loop a certificate is about, since the load's
+    filter lies outside the loop; any other problem itself."""
+    loads = getattr(problem, "loads", None)
+    if problem.X0_spec != "disturbance" or loads is None or loads.initial is None:
+        return problem
+    Q, R, spec = loads.initial
+    return replace(problem, Q=Q, R=R, X0_spec=spec, loads=replace(loads, initial=None))
+
+
+def index_of(objective: dict) -> str:
+    """The index a design was scored with, from its ``design.json`` ``objective``
+    (``index``, or ``X0 = "disturbance"``); ``"initial"`` otherwise."""
+    obj = objective or {}
+    return obj.get("index") or ("disturbance" if obj.get("X0") == "disturbance" else "initial")
