@@ -62,6 +62,10 @@ def test_design_disturbance_index_and_loads(tmp_path, capsys):
     assert obj["J_lqr"] <= obj["J"] < st["uncontrolled"]["J_d"]
     assert all(0 < r < 1 for r in st["ratio"]["outputs"].values())
     assert "J is J_d" in capsys.readouterr().out
+    assert main(["certify", str(out), "--loop", "both", "--quiet"]) == 0
+    cert = json.loads((out / "certificate.json").read_text())
+    assert cert["verdict"] == "certified"
+    assert cert["realisations"]["variants"][0]["ratio"] == pytest.approx(obj["ratio"], rel=1e-6)
     rep = tmp_path / "rep"
     assert main(["loads", str(out), "--duration", "8", "--dt", "0.02", "--out", str(rep),
                  "--quiet"]) == 0
