@@ -118,3 +118,16 @@ def test_loads_bad_envelope_exit_2(tmp_path, capsys):
     capsys.readouterr()
     assert main(["loads", str(out), "--envelope", "5,1,0.3", "--quiet"]) == 2
     _one_line_error(capsys, "--envelope")
+
+
+def test_bench_disturbance_index_appends_the_loads_table(tmp_path, capsys):
+    out = tmp_path / "bench"
+    assert main(["bench", _problem(tmp_path), "--index", "disturbance", "--out", str(out),
+                 "--quiet"]) == 0
+    rows = json.loads((out / "bench.json").read_text())["rows"]
+    ok = {r["method"]: r for r in rows if r.get("stable")}
+    assert {"lqr", "nlp"} <= set(ok) and ok["nlp"]["ratio"] < ok["lqr"]["ratio"]
+    md = (out / "bench.md").read_text()
+    assert "--index disturbance" in md and "## Loads: building2" in md
+    assert "| nlp | disturbance |" in md
+    assert (out / "loads_building2.png").read_bytes()[:4] == b"\x89PNG"
