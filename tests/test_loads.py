@@ -127,6 +127,8 @@ def test_long_record_rms_matches_stationary():
     ("outputs", {"drift": [{"upper": "m7"}]}, "outputs.drift"),
     ("outputs", {"force": {"m1": 1.0}}, "outputs.force"),
     ("outputs", {"acceleration": ["top"]}, "outputs.acceleration"),
+    ("outputs", {"drift": [{"upper": "m1", "weight": 0.0}]}, "positive weight"),
+    ("outputs", {"drift": [{"upper": "m1", "weight": -1.0}]}, r"outputs.drift\[0\].weight"),
 ])
 def test_bad_sections_name_the_field(section, change, match):
     data = _building()
@@ -236,3 +238,19 @@ def test_initial_view_undoes_the_disturbance_view():
     assert back.X0_spec == p.X0_spec and np.array_equal(back.Q, p.Q)
     assert np.array_equal(back.R, p.R) and realised_plant(back).n == realised_plant(p).n
     assert with_index(dp, "disturbance") is dp and initial_view(p) is p
+
+
+def test_undamped_structure_has_no_stationary_ratio():
+    """Without damping the uncontrolled response to a load has no stationary RMS: the
+    ratios are nan, never 0."""
+    from fsf_opt.commands.loads_report import stationary_summary
+
+    data = _building()
+    data["weights"] = {"R": 1.0}
+    p = problem_from_dict(data)
+    design = Design(problem="b", method="lqr", channels=(Channel("m1", 1), Channel("m2", 1)),
+                    gain=np.diag([5.0, 5.0]))
+    st = stationary_summary(p, design)
+    assert st["uncontrolled"]["J_d"] == np.inf
+    assert all(np.isnan(r) for r in st["ratio"]["outputs"].values())
+    assert np.isfinite(st["controlled"]["J_d"])

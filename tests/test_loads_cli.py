@@ -131,3 +131,15 @@ def test_bench_disturbance_index_appends_the_loads_table(tmp_path, capsys):
     assert "--index disturbance" in md and "## Loads: building2" in md
     assert "| nlp | disturbance |" in md
     assert (out / "loads_building2.png").read_bytes()[:4] == b"\x89PNG"
+
+
+def test_loads_without_sections_and_robust_index_exit_2(tmp_path, capsys):
+    out = tmp_path / "two"
+    assert main(["design", "two_dof", "--method", "lqr", "--out", str(out), "--quiet"]) == 0
+    capsys.readouterr()
+    assert main(["loads", str(out), "--out", str(tmp_path / "rep"), "--quiet"]) == 2
+    _one_line_error(capsys, "[disturbance]")
+    assert main(["design", _problem(tmp_path), "--robust", "10", "--index", "disturbance",
+                 "--out", str(tmp_path / "r"), "--quiet"]) == 2
+    _one_line_error(capsys, "--index disturbance")
+    assert not (tmp_path / "rep").exists() and not (tmp_path / "r").exists()

@@ -11,12 +11,14 @@ from fsf_opt.model.problem import Problem
 
 
 def _ratios(ctrl: dict, free: dict) -> dict:
-    return {k: (v / free[k] if free.get(k) else math.nan) for k, v in ctrl.items()}
+    return {k: (v / free[k] if 0 < free.get(k, 0) < math.inf else math.nan)
+            for k, v in ctrl.items()}
 
 
 def stationary_summary(problem: Problem, design: Design) -> dict:
     """``{"controlled", "uncontrolled", "ratio"}``: stationary RMS of the outputs and
-    absolute accelerations (and the controlled loop's RMS control forces)."""
+    absolute accelerations (and the controlled loop's RMS control forces); a ratio is
+    ``nan`` when the uncontrolled RMS is zero or infinite (an undamped structure)."""
     from fsf_opt.realised.h2_index import stationary_rms
 
     ctrl, free = stationary_rms(problem, design), stationary_rms(problem, None)

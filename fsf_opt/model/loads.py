@@ -233,6 +233,9 @@ def _outputs(sec: dict, structure) -> Outputs:
     if not rows:
         raise ProblemFileError("[outputs] needs at least one `displacement` or `drift` (the "
                                "accelerations are reported only)")
+    if not any(v > 0 for v in q):
+        raise InputError("[outputs] needs a positive weight on at least one `displacement` or "
+                         "`drift` (all are 0: J_d would weigh the control force only)")
     return Outputs(names=tuple(names), Cw=np.array(rows), q=np.array(q), acceleration=acc, R=R)
 
 
