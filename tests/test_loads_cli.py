@@ -143,3 +143,12 @@ def test_loads_without_sections_and_robust_index_exit_2(tmp_path, capsys):
                  "--out", str(tmp_path / "r"), "--quiet"]) == 2
     _one_line_error(capsys, "--index disturbance")
     assert not (tmp_path / "rep").exists() and not (tmp_path / "r").exists()
+
+
+def test_default_folder_names_the_index(tmp_path, capsys, monkeypatch):
+    problem = _problem(tmp_path)
+    monkeypatch.chdir(tmp_path)
+    assert main(["design", problem, "--method", "lqr", "--index", "disturbance",
+                 "--quiet"]) == 0
+    assert (tmp_path / "out" / "building2-lqr-disturbance" / "design.json").is_file()
+    assert not (tmp_path / "out" / "building2-lqr").exists()

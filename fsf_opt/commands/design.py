@@ -91,8 +91,9 @@ def run_design(args: argparse.Namespace) -> int:
                                 getattr(args, "sections", None),
                                 ... if rolloff is None else rolloff)
     problem = with_index(base, index)  # the index every method optimises
+    suffix = "-disturbance" if index == "disturbance" else ""  # never over an initial design
     out = Path(args.out) if args.out else check_output_dir(default_out(problem.name,
-                                                                       args.method))
+                                                                       args.method + suffix))
     progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     if args.method == "nlp-robust":
         from fsf_opt.commands.robust_design import make_robust_design, resolve_box
