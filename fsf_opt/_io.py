@@ -39,16 +39,18 @@ ARTEFACTS: dict[str, tuple[str, ...]] = {
     "design": ("design.json",),
     "certify": ("certificate.json", "certificate.md", "poles.png"),
     "implement": ("controller.json", "controller.h", "responses.png"),
-    "bench": ("bench.md", "bench.csv", "bench.json", "bench.png", "responses_*.png"),
+    "bench": ("bench.md", "bench.csv", "bench.json", "bench.png", "responses_*.png",
+              "loads_*.png"),
     "scale": ("scale.md", "scale.json", "scale.png"),
+    "loads": ("loads.json", "loads.md", "loads.png"),
 }
 #: What a new set of a command makes stale in its folder: a new design invalidates the
-#: certificate and the controller made from the old one (``certify`` and ``implement``
-#: write next to the design by default); a controller without ``--plot`` the plot of an
-#: older one; a bench's response plots are its own (:func:`stale_names`: those an older
-#: ``bench.json`` names and the new set lacks).
+#: certificate, the controller and the load time histories made from the old one
+#: (``certify``, ``implement`` and ``loads`` write next to the design by default); a
+#: controller without ``--plot`` the plot of an older one; a bench's response plots are
+#: its own (:func:`stale_names`: those an older ``bench.json`` names and the new set lacks).
 STALE_AFTER: dict[str, tuple[str, ...]] = {
-    "design": ARTEFACTS["certify"] + ARTEFACTS["implement"],
+    "design": ARTEFACTS["certify"] + ARTEFACTS["implement"] + ARTEFACTS["loads"],
     "implement": ("responses.png",),
     "bench": ("responses_*.png",),
 }

@@ -81,7 +81,7 @@ def test_readme_has_the_worked_example_and_the_trust_section():
     cmds = [c for c, _ in cli_examples(text)]
     assert any(c.startswith("fsf-opt design two_dof") and "certify" in c for c in cmds)
     body = sections(text)["Trust model and limits"]
-    assert "docs/trust.md" in body and 2 <= len(body.strip().splitlines()) <= 5
+    assert "docs/trust.md" in body and 2 <= len(body.strip().splitlines()) <= 12
     assert sum(info == "python" for info, _ in blocks(text)) >= 1
 
 

@@ -135,6 +135,9 @@ def build_parser() -> argparse.ArgumentParser:
     from fsf_opt.commands.implement import add_arguments as _add_implement
 
     _add_implement(sub)
+    from fsf_opt.commands.loads import add_arguments as _add_loads
+
+    _add_loads(sub)
     return p
 
 
@@ -178,6 +181,9 @@ def _add_design(sub) -> None:
     sp.add_argument("--scheduler", default=None,
                     help="Dask scheduler for subset sweeps: threads (default), processes, "
                          "serial, or tcp://HOST:PORT")
+    sp.add_argument("--index", choices=("initial", "disturbance"), default="initial",
+                    help="J of a random initial state (default) or J_d = E[z'z] under the "
+                         "[disturbance] load, outputs of [outputs] (docs/loads.md)")
     sp.set_defaults(func=_cmd_design)
 
 
@@ -223,6 +229,8 @@ def _add_bench(sub) -> None:
     sp.add_argument("--scheduler", default=None,
                     help="Dask scheduler of the nlp subset sweeps: threads (default), "
                          "processes, serial, or an address tcp://HOST:PORT")
+    sp.add_argument("--index", choices=("initial", "disturbance"), default="initial",
+                    help="the index every method optimises and J/J_lqr reports (design --index)")
     sp.set_defaults(func=_cmd_bench)
 
 

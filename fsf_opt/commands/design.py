@@ -12,6 +12,7 @@ from fsf_opt._io import check_output_dir, json_bytes, stale_names, write_set
 from fsf_opt._timing import timed_stage
 from fsf_opt.commands._checks import check_float, check_int, check_scheduler
 from fsf_opt.fractional.design import Design
+from fsf_opt.model.loads import with_index
 from fsf_opt.model.problem import Problem, load_problem
 from fsf_opt.optimise.methods import make_design
 from fsf_opt.realised.performance import INDEX_RTOL
@@ -36,6 +37,9 @@ def check_design_options(args: argparse.Namespace) -> None:
     check_scheduler(args.scheduler)
     check_realisation_options(args)
     check_robust_options(args)
+    if getattr(args, "index", "initial") == "disturbance" and args.method == "nlp-robust":
+        raise InputError("`--index disturbance` is not available with `--robust` (the robust "
+                         "design minimises the initial-condition J)")
     if args.out:
         check_output_dir(args.out)
 
@@ -80,13 +84,16 @@ def check_robust_options(args: argparse.Namespace) -> None:
 def run_design(args: argparse.Namespace) -> int:
     """CLI handler: returns 0 on success (errors propagate as FsfError)."""
     check_design_options(args)
-    shipped = load_problem(args.problem)
+    loaded, index = load_problem(args.problem), getattr(args, "index", "initial")
+    shipped = with_index(loaded, index)
     rolloff = getattr(args, "rolloff", None)
-    problem = override_realisation(shipped, getattr(args, "band", None),
-                                   getattr(args, "sections", None),
-                                   ... if rolloff is None else rolloff)
+    base = override_realisation(loaded, getattr(args, "band", None),
+                                getattr(args, "sections", None),
+                                ... if rolloff is None else rolloff)
+    problem = with_index(base, index)  # the index every method optimises
+    suffix = "-disturbance" if index == "disturbance" else ""  # never over an initial design
     out = Path(args.out) if args.out else check_output_dir(default_out(problem.name,
-                                                                       args.method))
+                                                                       args.method + suffix))
     progress = None if args.quiet else (lambda msg: print(msg, file=sys.stderr, flush=True))
     if args.method == "nlp-robust":
         from fsf_opt.commands.robust_design import make_robust_design, resolve_box
@@ -104,11 +111,15 @@ def run_design(args: argparse.Namespace) -> int:
                              validate=args.validate, scheduler=args.scheduler,
                              progress=progress)
     verification = timed_stage(progress, "certificates of the ideal and realised loops",
-                               lambda: verification_summary(problem, design))
+                               lambda: verification_summary(base, design))
     design = design.with_(info=dict(design.info, verification=verification))
     realisations = timed_stage(progress, "realisation variants",
                                lambda: realisation_summary(shipped, problem, design))
     design = design.with_(objective=dict(design.objective, realisations=realisations))
+    if shipped.X0_spec == "disturbance":
+        from fsf_opt.commands.loads_report import disturbance_objective
+
+        design = design.with_(objective=disturbance_objective(problem, design))
     files = {"design.json": json_bytes(design.to_dict())}
     written = write_set(out, files, stale=stale_names(out, "design", files))
     obj = design.objective
@@ -119,6 +130,10 @@ def run_design(args: argparse.Namespace) -> int:
               + ("" if obj.get("stable", True) else "  (realised loop UNSTABLE: J = inf)"))
     for line in design_model_lines(design):
         print(line)
+    if shipped.X0_spec == "disturbance":
+        from fsf_opt.commands.loads_report import stationary_lines
+
+        print("\n".join(stationary_lines(design.objective)))
     for name, v in design.info["verification"].items():
         below = (f"; {v['below_floor']} pole(s) below the damping floor, least damping "
                  f"{v['least_damping']:.2g}") if v.get("below_floor") else ""

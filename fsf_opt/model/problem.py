@@ -34,6 +34,9 @@ A problem file has the sections (all documented in the README and in
 ``[family]``
     ``parameter``, ``default``, ``min``, ``max`` (at most 1000) of a parametrised
     problem, selected as ``NAME:N``.
+``[disturbance]``, ``[outputs]``
+    A stochastic load and the responses of the disturbance index ``J_d``
+    (:mod:`fsf_opt.model.loads`, docs/loads.md).
 
 Sizes are bounded before anything is allocated (:mod:`fsf_opt.model.limits`): the
 file, the DOFs, matrix entries, labels and the ``[uncertainty]`` box.
@@ -61,6 +64,7 @@ from fsf_opt._validate import check_band
 from fsf_opt.model import problem_sections as ps
 from fsf_opt.model.calibration import Calibration, calibrate_cached
 from fsf_opt.model.limits import MAX_PROBLEM_FILE_BYTES, check_file_size
+from fsf_opt.model.loads import disturbance_covariance, parse_loads
 from fsf_opt.model.matrix_files import resolve_structure_files
 from fsf_opt.model.problem_sections import CALIBRATE, with_modal_damping
 from fsf_opt.model.rolloff import parse_rolloff
@@ -106,6 +110,7 @@ class Problem:
     path: str = ""
     uncertainty: Any = None  # fsf_opt.model.uncertainty.Uncertainty ([uncertainty], issue 9)
     design_modes: int | None = None  # [design_model] modes (fsf_opt.model.design_model)
+    loads: Any = None  # fsf_opt.model.loads.Loads ([disturbance] and [outputs]) or None
 
     @property
     def elastic_stiffness(self) -> np.ndarray:
@@ -272,7 +277,8 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
     if not isinstance(data, dict):
         raise ProblemFileError("a problem must be a TOML table")
     known = {"name", "title", "source", "structure", "calibration", "fractional", "weights",
-             "sensors", "baseline", "realisation", "family", "uncertainty", "design_model"}
+             "sensors", "baseline", "realisation", "family", "uncertainty", "design_model",
+             "disturbance", "outputs"}
     extra = set(data) - known
     if extra:
         raise ProblemFileError(f"unknown top-level key(s) {', '.join(sorted(extra))}; known: "
@@ -317,7 +323,8 @@ def problem_from_dict(data: dict, *, name: str = "problem", path: str = "") -> P
                    sections=ps.sections(rsec.get("sections", 9)),
                    rolloff=parse_rolloff(rsec.get("rolloff")),
                    calibration=calib, source=str(data.get("source", "")), path=path,
-                   uncertainty=unc, design_modes=design_modes)
+                   uncertainty=unc, design_modes=design_modes,
+                   loads=parse_loads(data.get("disturbance"), data.get("outputs"), structure))
 
 
 def _structure(data: dict, base_dir: Path) -> tuple[Structure, Calibration | None]:
@@ -394,6 +401,8 @@ def initial_covariance(problem: Problem) -> np.ndarray:
     spec = problem.X0_spec
     if spec == "identity":
         return np.eye(2 * N)
+    if spec == "disturbance":  # the load's equivalent X0 (fsf_opt.model.loads.with_index)
+        return disturbance_covariance(problem)
     if spec == "modal":
         from scipy.linalg import eigh
 

@@ -75,7 +75,9 @@ def lqr_plant(problem: Problem):
     plant = realised_plant(problem)
     Q, X0 = plant.weight(problem.Q), plant.covariance(initial_covariance(problem))
     key = None
-    if 2 * problem.structure.n_dof >= lqr_store.STORE_STATES:  # modal states
+    # modal states; a disturbance index is not stored (the store's key omits the load)
+    if (2 * problem.structure.n_dof >= lqr_store.STORE_STATES
+            and problem.X0_spec != "disturbance"):
         key = lqr_store.problem_key(problem)
         cost = lqr_store.lookup(key, plant.A, plant.B, Q, problem.R, X0)
         if cost is not None:
@@ -106,7 +108,7 @@ def _modal_lqr(plant: Plant, Q, R, X0):
     from fsf_opt.realised.lqr_cost import LqrCost
     from fsf_opt.realised.lqr_modal import MODAL_LQR_STATES, modal_lqr_bracket
 
-    if plant.n < MODAL_LQR_STATES or plant.n_visco:
+    if plant.n < MODAL_LQR_STATES or plant.n_visco or plant.n_shaping:
         return None
     try:
         b = modal_lqr_bracket(plant.A, plant.B, Q, np.atleast_2d(R), X0, plant.N)
