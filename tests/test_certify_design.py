@@ -126,7 +126,7 @@ def test_cli_certify_bad_input(tmp_path, capsys, content, match):
 
 
 def test_user_channel_off_the_problem_grid_is_rejected(two_dof):
-    # the order rule (README, "Orders"): a D^(1/3) channel on a base-1/2 problem is an error
+    # the order rule (docs/cli.md, "Orders"): a D^(1/3) channel on a base-1/2 problem is an error
     # (it used to refine the base order to 1/6 silently)
     from fsf_opt._errors import InputError
     from fsf_opt.fractional.design import Design

@@ -106,7 +106,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The argument parser (exposed for the README and tests)."""
+    """The argument parser (exposed for the docs checks and tests)."""
     p = _Parser(prog="fsf-opt", description="Design and verify fractional-order "
                 "state feedback for flexible and viscoelastic structures.")
     from fsf_opt import __version__

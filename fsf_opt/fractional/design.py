@@ -247,7 +247,7 @@ def _check_on_grid(channels, base: Fraction, what: str, tail: str = "") -> None:
 
 
 def check_design_fits(problem: Problem, design: Design) -> None:
-    """The one order rule (README, "Orders"): a design's ``base_order`` is its problem's
+    """The one order rule (docs/cli.md, "Orders"): a design's ``base_order`` is its problem's
     ``1/n`` (``fractional.n``) and every channel order is a multiple of it.
 
     Raises

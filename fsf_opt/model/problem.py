@@ -1,6 +1,6 @@
 """Problem files: TOML descriptions of a structure, its weights and its sensors.
 
-A problem file has the sections (all documented in the README and in
+A problem file has the sections (all documented in docs/problem-files.md and in
 ``problems/*.toml``):
 
 ``[structure]``

@@ -1,7 +1,7 @@
 """Reading and validation of the sections of a problem file (see :mod:`fsf_opt.model.problem`).
 
 Every message names the field as it is written in the file (``structure.E``,
-``sensors.orders``, ...).  The order rule (README, "Orders"): every derivative order
+``sensors.orders``, ...).  The order rule (docs/cli.md, "Orders"): every derivative order
 of a problem -- ``structure.b``, ``sensors.orders``, ``baseline.orders`` -- is a
 multiple of the base order ``1/n`` (``fractional.n``) and lies in ``[0, 2)``;
 nothing refines the base order silently.
