@@ -248,27 +248,3 @@ def test_lqr_input_errors():
         lqr_cost(A, B, Q, 0.0, X0)
     with pytest.raises(InputError, match="`X0` has the wrong shape"):
         lqr_cost(A, B, Q, R, np.eye(2))
-
-
-def test_large_index_is_remembered_not_solved_twice(monkeypatch):
-    """With ``remember`` and from _REMEMBER_FROM_STATES states the same inputs return the
-    same result (the polish's full-model check and the design's objective are one solve);
-    any change of the gain is a new solve."""
-    from fsf_opt.realised import performance as perf
-
-    monkeypatch.setattr(perf, "_REMEMBER_FROM_STATES", 20)
-    monkeypatch.setattr(perf, "_COST_CACHE", {})
-    rng = np.random.default_rng(3)
-    n = 24
-    A = -2.0 * np.eye(n) + 0.2 * rng.standard_normal((n, n)) / np.sqrt(n)
-    B, C = rng.standard_normal((n, 1)), rng.standard_normal((2, n))
-    args = (A, B, C, np.zeros((1, 2)), np.eye(n), 1.0, np.eye(n))
-    a = perf.closed_loop_cost(*args, remember=True)
-    assert perf.closed_loop_cost(*args, remember=True) is a and a.P is None
-    plain = perf.closed_loop_cost(*args)              # not asked to remember: solved
-    assert plain is not a and plain.P is not None and plain.J == a.J
-    b = perf.closed_loop_cost(A, B, C, np.full((1, 2), 1e-3), np.eye(n), 1.0, np.eye(n),
-                              remember=True)
-    assert b is not a and b.J != a.J
-    g = perf.closed_loop_cost(*args, gradient=True, remember=True)
-    assert g is not a and g.gradient is not None

@@ -49,9 +49,8 @@ def test_the_thesis_lqr_and_the_realised_lqr_share_one_care(monkeypatch):
     from fsf_opt.realised import evaluate
     from fsf_opt.thesis.baseline import lqr_baseline
 
-    p = load_problem("cantilever_beam:8")
+    p = load_problem("cantilever_beam:8")  # a new object: its context has solved nothing
     lqr_mod._CARE_CACHE.clear()
-    evaluate._LQR_CACHE.clear()
     calls = []
     orig = lqr_mod._solve_care
 

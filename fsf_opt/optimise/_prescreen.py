@@ -79,12 +79,12 @@ def prescreen(problem, candidates, *, keep: int = PRESCREEN_KEEP,
     """
     from fsf_opt._linalg import lyap_from_schur, real_schur
     from fsf_opt.optimise.selection import _kept_states
-    from fsf_opt.realised.plant import realised_plant
+    from fsf_opt.realised.context import context
 
     cands = tuple(candidates)
     if len(cands) <= keep:
         return cands, {"applied": False}
-    plant = realised_plant(problem)
+    plant = context(problem).plant
     states = _kept_states(plant, plant.n, max_frequency)
     A, B, K, X0 = _plant_lqr(problem, plant, states)
     T, U = real_schur(A - B @ K)

@@ -54,12 +54,12 @@ def polish_model(problem, channels, cut: float | None):
     (:func:`~fsf_opt.optimise.selection.screening_problem`) when the realised loop of
     ``channels`` would have more than :data:`SECTIONS_REDUCTION_STATES` states after the
     modal cut ``cut``."""
-    from fsf_opt.realised.plant import realised_plant
+    from fsf_opt.realised.context import context
     from fsf_opt.realised.realisation import channel_filter
 
     if problem.sections <= SCREEN_SECTIONS:
         return problem
-    plant = realised_plant(problem)
+    plant = context(problem).plant
     keep = _kept_states(plant, plant.n, cut)
     n = plant.n if keep is None else keep.size
     n += sum(channel_filter(float(c.order), band=problem.band, sections=problem.sections,
@@ -71,12 +71,12 @@ def polish_model(problem, channels, cut: float | None):
 def reduction_cut(problem, cutoff: float | None = REDUCTION_CUTOFF) -> float | None:
     """The cut frequency (rad/s) of the reduced polish, or ``None`` when no plant mode lies
     above it (then the polish runs on the full model and nothing is checked twice)."""
-    from fsf_opt.realised.plant import realised_plant
+    from fsf_opt.realised.context import context
 
     if cutoff is None:
         return None
     cut = float(cutoff) * float(problem.band[1])
-    plant = realised_plant(problem)
+    plant = context(problem).plant
     return cut if _kept_states(plant, plant.n, cut) is not None else None
 
 
@@ -87,12 +87,11 @@ def check_on_full(problem, channels, F: np.ndarray, J_reduced: float, *, cut: fl
     stability, the gap ``J_full / J_reduced - 1`` (which includes the truncated modes'
     own share of ``J``) and the figure-of-merit gap ``(J_full / J_lqr) / (J_reduced /
     J_lqr,reduced) - 1`` (``info["reduction"]``; the full polish is judged on the latter)."""
-    from fsf_opt.realised.evaluate import realised_loop
-    from fsf_opt.realised.performance import closed_loop_cost
+    from fsf_opt.realised.context import context
 
-    loop = realised_loop(problem, tuple(channels))
-    cost = closed_loop_cost(loop.A, loop.B, loop.C, F, loop.Q, loop.R, loop.X0,
-                            remember=True)   # the design's objective asks again
+    ctx = context(problem)
+    loop = ctx.loop(channels)
+    cost = ctx.index(channels, F)   # the design's objective asks again: one solve
     J = float(cost.J)
     return {"applied": True, "cut_rad_s": cut, "sections_reduced": sections_reduced,
             "states_reduced": int(n_reduced),

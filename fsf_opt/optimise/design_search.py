@@ -67,7 +67,7 @@ from fsf_opt.fractional.design import Design
 from fsf_opt.model.orders import base_denominator, format_order, parse_order
 from fsf_opt.optimise._prescreen import PRESCREEN_ABOVE, PRESCREEN_KEEP, prescreen
 from fsf_opt.optimise._shortlist import polish_shortlist
-from fsf_opt.optimise.ideal_margin import STABILITY_FLOOR, IdealLoop
+from fsf_opt.optimise.ideal_margin import STABILITY_FLOOR, ideal_loop
 from fsf_opt.optimise.selection import SCREEN_MODE_CUTOFF, blas_threads, select_dofs
 from fsf_opt.optimise.support import (
     AUTO_IDEAL_MARGIN,
@@ -221,7 +221,7 @@ def optimise_design(problem, *, budget: int | None = None, min_decay: float = 0.
     final = [s for s in stages if s["stage"].startswith("polish")][-1]
     solver = {"status": final["status"], "iterations": int(sum(s["iterations"] for s in stages)),
               "wall_s": wall, "solver": "IPOPT (CasADi), L-BFGS, adjoint-Lyapunov gradient"}
-    m = IdealLoop(problem, main.channels).m
+    m = ideal_loop(problem, main.channels).m
     return Design(problem=problem.name, method="nlp", channels=main.channels, gain=main.gain,
                   base_order=Fraction(1, m), solver=solver, info=info)
 
@@ -236,7 +236,7 @@ def _baseline(problem):
     except FsfError as exc:
         return None, {"available": False, "error": str(exc)}
     obj = objective(problem, design)
-    ideal = IdealLoop(problem, design.channels).margin(np.array(design.gain))
+    ideal = ideal_loop(problem, design.channels).margin(np.array(design.gain))
     info = {"available": True, "channels": [c.to_dict() for c in design.channels],
             "ratio": obj["ratio"], "realised_stable": obj["stable"],
             "ideal_margin_rad": ideal, "ideal_stable": bool(ideal > STABILITY_FLOOR)}

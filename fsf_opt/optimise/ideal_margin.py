@@ -53,6 +53,8 @@ class IdealLoop:
         self.A = A * sc[None, :] / sc[:, None]
         self.B = np.array(fs.B) / sc[:, None]
         self.C = fs.output_matrix(self.channels) * sc[None, :]
+        for arr in (self.A, self.B, self.C):
+            arr.setflags(write=False)
 
     def closed(self, G: np.ndarray) -> np.ndarray:
         """Balanced ``A - B G C_y``."""
@@ -90,6 +92,16 @@ class IdealLoop:
         denom = np.einsum("ij,ij->j", VL[:, sel].conj(), VR[:, sel]) * lam[sel]
         jac = -np.imag(wB[:, :, None] * Cv.T[:, None, :] / denom[:, None, None])
         return a[order], jac
+
+
+def ideal_loop(problem, channels: Sequence[Channel]) -> IdealLoop:
+    """The :class:`IdealLoop` of ``problem`` and ``channels``, built once per problem
+    object and channel set (kept by the problem's design context,
+    :func:`fsf_opt.realised.context.context`)."""
+    from fsf_opt.realised.context import context
+
+    key = tuple(channels)
+    return context(problem).remember(("ideal loop", key), lambda: IdealLoop(problem, key))
 
 
 class MarginConstraint:

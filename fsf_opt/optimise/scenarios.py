@@ -95,12 +95,12 @@ def scenario_loops(problem, channels: Sequence[Channel], zeta: float, *, loop: s
                    name: str = "") -> list[LoopAngles]:
     """The ideal and/or realised :class:`LoopAngles` of ``problem`` on ``channels`` with
     the damping floor ``zeta`` (``loop``: ``"ideal"``, ``"realised"`` or ``"both"``)."""
-    from fsf_opt.optimise.ideal_margin import IdealLoop
+    from fsf_opt.optimise.ideal_margin import ideal_loop
     from fsf_opt.realised.evaluate import realised_loop
 
     out = []
     if loop in ("ideal", "both"):
-        il = IdealLoop(problem, channels)
+        il = ideal_loop(problem, channels)
         out.append(LoopAngles(il.A, il.B, il.C, floor_angle("ideal", il.m, zeta),
                               f"ideal{' at ' + name if name else ''}"))
     if loop in ("realised", "both"):

@@ -55,7 +55,6 @@ import numpy as np
 import scipy.linalg as sla
 
 from fsf_opt._errors import SolverError
-from fsf_opt._memo import PerProblem
 from fsf_opt.fractional.expanded import Channel
 
 #: Groups below this fraction of the largest scaled group norm are pruned.
@@ -158,40 +157,36 @@ def _kept_states(plant, n: int, max_frequency: float | None) -> np.ndarray | Non
     return np.flatnonzero(keep)
 
 
-_TRUNCATED_LQR = PerProblem(8)
-
-
 def _truncated_lqr(problem, loop, keep: np.ndarray):
-    """LQR of the truncated plant (cached per problem object and cut)."""
+    """LQR of the truncated plant (kept by the problem's design context, per cut)."""
+    from fsf_opt.realised.context import context
     from fsf_opt.realised.lqr_cost import lqr_cost
     from fsf_opt.thesis.lqr import newton_start
 
     n_p = loop.plant.n
     kp = keep[keep < n_p]
-    hit = _TRUNCATED_LQR.get(problem, kp.tobytes())
-    if hit is not None:
-        return hit
-    ix = np.ix_(kp, kp)
-    A, B = loop.A[ix], loop.B[kp]
-    n_modes = int(np.sum(kp < loop.plant.N))
-    Q = loop.Q[ix]
-    cost = lqr_cost(A, B, Q, loop.R, loop.X0[ix],
-                    G0=newton_start(A, B, n_modes, Q=Q, R=loop.R))
-    return _TRUNCATED_LQR.put(problem, cost, kp.tobytes())
 
-
-_SCREENING = PerProblem(8)
+    def solve():
+        ix = np.ix_(kp, kp)
+        A, B = loop.A[ix], loop.B[kp]
+        n_modes = int(np.sum(kp < loop.plant.N))
+        Q = loop.Q[ix]
+        return lqr_cost(A, B, Q, loop.R, loop.X0[ix],
+                        G0=newton_start(A, B, n_modes, Q=Q, R=loop.R))
+    return context(problem).remember(("truncated lqr", kp.tobytes()), solve)
 
 
 def screening_problem(problem):
     """``problem`` with :data:`~fsf_opt.optimise.selection.SCREEN_SECTIONS` sections (the
     problem itself when it has no more), one object per problem so that its LQR (cached
-    per problem object) is solved once for the selection and every polish."""
+    per problem object) is solved once for the selection and every polish; the object is
+    kept by the problem's design context."""
+    from fsf_opt.realised.context import context, derive
+
     if problem.sections <= SCREEN_SECTIONS:
         return problem
-    hit = _SCREENING.get(problem)
-    return hit if hit is not None else _SCREENING.put(
-        problem, dataclasses.replace(problem, sections=SCREEN_SECTIONS))
+    return context(problem).remember("screening", lambda: derive(
+        problem, dataclasses.replace(problem, sections=SCREEN_SECTIONS)))
 
 
 def group_channels(dofs: Sequence[str], orders: Sequence) -> tuple[Channel, ...]:

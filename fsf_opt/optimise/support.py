@@ -19,7 +19,7 @@ import numpy as np
 
 from fsf_opt._errors import FsfError, SolverError
 from fsf_opt.fractional.expanded import Channel
-from fsf_opt.optimise.ideal_margin import STABILITY_FLOOR, IdealLoop, MarginConstraint
+from fsf_opt.optimise.ideal_margin import STABILITY_FLOOR, MarginConstraint, ideal_loop
 from fsf_opt.optimise.selection import balanced_loop, blas_threads, group_channels
 
 __all__ = ["AUTO_IDEAL_MARGIN", "SupportDesign", "design_on_support", "polish_subsets"]
@@ -130,7 +130,7 @@ def design_on_support(problem, dofs: Sequence[str], orders: Sequence[Fraction], 
     stages.append(_stage(f"{label} on {', '.join(dofs)}", res, init))
     where = f"{label} on {', '.join(dofs)} ({len(channels)} channels)"
     _raise_unless(res.success, f"nlp {where}: IPOPT {res.status}: {res.message}", res)
-    ideal = IdealLoop(problem, channels)
+    ideal = ideal_loop(problem, channels)
     F = np.array(res.F)
     margin = ideal.margin(F)
     required = STABILITY_FLOOR if min_ideal_margin is None else min_ideal_margin

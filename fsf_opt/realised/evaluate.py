@@ -8,114 +8,32 @@ realised plant, so ``J / J_lqr >= 1`` for every design.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
 from fsf_opt._errors import SolverError
-from fsf_opt._memo import PerProblem
 from fsf_opt.fractional.design import Design
-from fsf_opt.model.problem import Problem, initial_covariance
-from fsf_opt.realised.plant import Plant, realised_plant
+from fsf_opt.model.problem import Problem
+from fsf_opt.realised.context import RealisedLoop, context
 
-
-@dataclass(frozen=True, kw_only=True)
-class RealisedLoop:
-    """Augmented plant ``[x; xf]`` with output ``y`` (one row per channel)."""
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    Q: np.ndarray
-    X0: np.ndarray
-    R: np.ndarray
-    plant: Plant
-
-    def closed(self, gain: np.ndarray) -> np.ndarray:
-        """``A - B G* C`` for ``u = -G* y``."""
-        return self.A - self.B @ gain @ self.C
+__all__ = ["RealisedLoop", "loop_lqr", "lqr_bound", "lqr_bound_error", "lqr_plant",
+           "lqr_value", "objective", "realised_loop"]
 
 
 def realised_loop(problem: Problem, channels) -> RealisedLoop:
-    """The realised plant augmented with the filters of ``channels``."""
-    from fsf_opt.realised.realisation import realise_channels
-
-    plant = realised_plant(problem)
-    Cd, Cv = plant.measurement_rows(problem, channels)
-    aug = realise_channels(plant.A, plant.B, Cd, Cv, [float(c.order) for c in channels],
-                           band=problem.band, sections=problem.sections,
-                           rolloff=getattr(problem, "rolloff", None))
-    Q = plant.weight(problem.Q)
-    X0 = plant.covariance(initial_covariance(problem))
-    return RealisedLoop(A=np.array(aug.A), B=np.array(aug.B), C=np.array(aug.C),
-                        Q=aug.embed(Q, "Q"), X0=aug.embed(X0, "X0"), R=problem.R, plant=plant)
-
-
-#: Problems whose LQR solution is kept (``S`` is dense, ``n x n``).
-_LQR_CACHE = PerProblem(8)
+    """The realised plant augmented with the filters of ``channels``: the loop of the
+    problem's :func:`~fsf_opt.realised.context.context` (built once per channel set)."""
+    return context(problem).loop(channels)
 
 
 def lqr_plant(problem: Problem):
     """Full-state LQR (:class:`~fsf_opt.realised.performance.LqrCost`) of the realised plant.
 
-    Cached per problem object: the CARE is solved once per problem, and every NLP on
-    a realised loop of that problem reuses it (:func:`loop_lqr`); its error bound is
-    :func:`lqr_bound_error`.  From :data:`~fsf_opt.realised.lqr_store.STORE_STATES`
-    modal plant states on, the solution is also kept across runs by
-    :mod:`fsf_opt.realised.lqr_store` (named by a digest of the model as read,
-    :func:`~fsf_opt.realised.lqr_store.problem_key`), and a stored one is used only
-    after its check (:func:`~fsf_opt.realised.lqr_store.check`) has recomputed ``J_lqr``
-    and its bound from it.
+    The CARE is solved once per problem object, by its
+    :func:`~fsf_opt.realised.context.context` (:func:`~fsf_opt.realised.context.solve_plant_lqr`,
+    which also keeps large solutions across runs), and every NLP on a realised loop of that
+    problem reuses it (:func:`loop_lqr`); its error bound is :func:`lqr_bound_error`.
     """
-    from fsf_opt.realised import lqr_store
-
-    hit = _LQR_CACHE.get(problem)
-    if hit is not None:
-        return hit
-    plant = realised_plant(problem)
-    Q, X0 = plant.weight(problem.Q), plant.covariance(initial_covariance(problem))
-    key = None
-    if 2 * problem.structure.n_dof >= lqr_store.STORE_STATES:  # modal states
-        key = lqr_store.problem_key(problem)
-        cost = lqr_store.lookup(key, plant.A, plant.B, Q, problem.R, X0)
-        if cost is not None:
-            return _LQR_CACHE.put(problem, cost)
-    cost = _solve_lqr(plant, Q, problem.R, X0)
-    if key is not None:
-        lqr_store.remember(key, cost, meta={"problem": problem.name, "states": plant.n})
-    return _LQR_CACHE.put(problem, cost)
-
-
-def _solve_lqr(plant: Plant, Q, R, X0):
-    """The modal bracket (:func:`_modal_lqr`) where it applies, else the full CARE."""
-    from fsf_opt.realised.lqr_cost import lqr_cost
-    from fsf_opt.thesis.lqr import newton_start
-
-    cost = _modal_lqr(plant, Q, R, X0)
-    if cost is None:
-        cost = lqr_cost(plant.A, plant.B, Q, R, X0,
-                        G0=newton_start(plant.A, plant.B, plant.N, Q=Q, R=R))
-    return cost
-
-
-def _modal_lqr(plant: Plant, Q, R, X0):
-    """From :data:`~fsf_opt.realised.lqr_modal.MODAL_LQR_STATES` plant states on (no
-    viscoelastic states): the rigorous bracket of :mod:`fsf_opt.realised.lqr_modal`, as an
-    ``LqrCost`` with ``J`` its lower end and ``J_error`` its width; ``None`` when it does
-    not apply (then the full CARE is solved)."""
-    from fsf_opt.realised.lqr_cost import LqrCost
-    from fsf_opt.realised.lqr_modal import MODAL_LQR_STATES, modal_lqr_bracket
-
-    if plant.n < MODAL_LQR_STATES or plant.n_visco:
-        return None
-    try:
-        b = modal_lqr_bracket(plant.A, plant.B, Q, np.atleast_2d(R), X0, plant.N)
-    except ValueError:
-        return None
-    K = np.linalg.solve(np.atleast_2d(R), plant.B.T @ b["S"])
-    return LqrCost(J=b["J_low"], S=b["S"], K=K, max_real_eig=np.nan,
-                   residual=b["rounds"][-1]["mu_lo"], J_error=b["J_up"] - b["J_low"],
-                   bracket={k: v for k, v in b.items() if k != "S"})
+    return context(problem).lqr
 
 
 def lqr_value(problem: Problem) -> tuple[float, float]:
@@ -173,11 +91,8 @@ def objective(problem: Problem, design: Design) -> dict:
         An index could not be computed to its tolerance, or ``J`` came out below
         ``J_lqr`` beyond the combined bounds (never returned as a number).
     """
-    from fsf_opt.realised.performance import closed_loop_cost
-
-    loop = realised_loop(problem, design.channels)
-    cost = closed_loop_cost(loop.A, loop.B, loop.C, design.gain, loop.Q, loop.R, loop.X0,
-                            remember=True)
+    ctx = context(problem)
+    cost = ctx.index(design.channels, design.gain)
     J_lqr, J_lqr_error = lqr_bound(problem), lqr_bound_error(problem)
     if cost.stable and cost.J + cost.J_error < J_lqr - J_lqr_error:
         raise SolverError(f"J = {cost.J:.10g} +- {cost.J_error:.1e} is below J_lqr = "
@@ -190,7 +105,7 @@ def objective(problem: Problem, design: Design) -> dict:
         "ratio": float(cost.J / J_lqr),
         "stable": bool(cost.stable),
         "max_real_eig": float(cost.max_real_eig),
-        "n_states": int(loop.A.shape[0]),
+        "n_states": int(ctx.loop(design.channels).A.shape[0]),
         "lyap_cond": float(cost.lyap_cond),
         "band": list(problem.band),
         "sections": problem.sections,

@@ -134,10 +134,10 @@ def plant_statespace(problem: Any) -> Any:
     """
     import control
 
-    from fsf_opt.realised.plant import realised_plant
+    from fsf_opt.realised.context import context
 
     s = problem.structure
-    plant = realised_plant(problem)
+    plant = context(problem).plant
     N, n = s.n_dof, plant.n
     C = np.zeros((2 * N, n))
     C[:, :2 * N] = plant.T

@@ -87,10 +87,10 @@ def merged_loop(problem, channels, gain) -> MergedLoop:
         A filter that is not lower triangular with a negative diagonal (then the dropped
         eigenvalues would not be known exactly).
     """
-    from fsf_opt.realised.plant import realised_plant
+    from fsf_opt.realised.context import context
     from fsf_opt.realised.realisation import DISPLACEMENT, channel_filter
 
-    plant = realised_plant(problem)
+    plant = context(problem).plant
     G = np.asarray(gain, dtype=np.float64)
     m = G.shape[0]
     Cd, Cv = plant.measurement_rows(problem, channels)

@@ -56,13 +56,11 @@ References
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
 
 from fsf_opt._errors import InputError, SolverError
-from fsf_opt._linalg import digest
 from fsf_opt._linalg import real_schur as _schur
 from fsf_opt._validate import (
     as_matrix,
@@ -294,7 +292,7 @@ class ClosedLoopCost:
 def closed_loop_cost(A: object, B: object, C: object, F: object, Q: object, R: object,
                      X0: object, *, gradient: bool = False,
                      stability_rtol: float = STABILITY_RTOL,
-                     index_rtol: float = INDEX_RTOL, remember: bool = False) -> ClosedLoopCost:
+                     index_rtol: float = INDEX_RTOL) -> ClosedLoopCost:
     """Index ``J = trace(P X0)`` of ``u = -F y``, ``y = C x``, and optionally ``dJ/dF``.
 
     Parameters
@@ -317,12 +315,6 @@ def closed_loop_cost(A: object, B: object, C: object, F: object, Q: object, R: o
         Relative stability margin (module docstring).
     index_rtol : float
         Largest accepted relative error bound of ``J`` (module docstring).
-    remember : bool
-        Keep the result (from :data:`_REMEMBER_FROM_STATES` states on, keyed by a digest
-        of every input) and return it for the same inputs without solving again (a
-        2824-state index takes 30 s; a design's full-model check and its objective are
-        the same solve).  The remembered result has ``P = A_cl = None``.
-
     Returns
     -------
     ClosedLoopCost
@@ -343,26 +335,7 @@ def closed_loop_cost(A: object, B: object, C: object, F: object, Q: object, R: o
         raise InputError(f"`stability_rtol` must be finite and >= 0; got {stability_rtol!r}")
     if not index_rtol > 0:
         raise InputError(f"`index_rtol` must be positive; got {index_rtol!r}")
-    key = None
-    if remember and A.shape[0] >= _REMEMBER_FROM_STATES:
-        key = digest(A, B, C, F, Q, R, X0) + repr((gradient, stability_rtol,
-                                                    index_rtol)).encode()
-        hit = _COST_CACHE.get(key)
-        if hit is not None:
-            return hit
-    cost = _cost(A, B, C, F, Q, R, X0, gradient, stability_rtol, index_rtol)
-    if key is not None:
-        cost = dataclasses.replace(cost, P=None, A_cl=None)  # scalars only: small to keep
-        if len(_COST_CACHE) >= _COST_CACHE_SIZE:
-            _COST_CACHE.pop(next(iter(_COST_CACHE)))
-        _COST_CACHE[key] = cost
-    return cost
-
-
-#: ``closed_loop_cost(..., remember=True)`` keeps results from this many states on.
-_REMEMBER_FROM_STATES = 500
-_COST_CACHE: dict[bytes, ClosedLoopCost] = {}
-_COST_CACHE_SIZE = 32
+    return _cost(A, B, C, F, Q, R, X0, gradient, stability_rtol, index_rtol)
 
 
 def _cost(A, B, C, F, Q, R, X0, gradient, stability_rtol, index_rtol) -> ClosedLoopCost:

@@ -37,8 +37,9 @@ import scipy.linalg as sla
 from fsf_opt.fractional.responses import StructureResponse, TimeResponse
 from fsf_opt.fractional.structure_response import check_history, dof_vector
 from fsf_opt.model.problem import initial_covariance
+from fsf_opt.realised.context import context
 from fsf_opt.realised.discrete import DiscreteController, measured_rows
-from fsf_opt.realised.plant import Plant, realised_plant
+from fsf_opt.realised.plant import Plant
 
 __all__ = ["SampledLoop", "sampled_loop", "zoh", "sampled_cost", "simulate_structure_sampled"]
 
@@ -108,7 +109,7 @@ class SampledLoop:
 def sampled_loop(problem, design, controller: DiscreteController, *,
                  delay: bool = False) -> SampledLoop:
     """Assemble the sampled-data loop of ``design`` with ``controller`` (module docstring)."""
-    plant = realised_plant(problem)
+    plant = context(problem).plant
     Phi, Gam = zoh(plant.A, plant.B, 1.0 / controller.rate)
     Cv = measured_rows(plant, problem, design)
     Ac, Bc, Cc, Dc = controller.A, controller.B, controller.C, controller.D

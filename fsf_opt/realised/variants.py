@@ -38,6 +38,7 @@ from fsf_opt._errors import FsfError, InputError
 from fsf_opt.model.problem import Problem
 from fsf_opt.model.problem_sections import MAX_SECTIONS
 from fsf_opt.model.rolloff import parse_rolloff
+from fsf_opt.realised.context import derive
 
 __all__ = ["DEPENDENCE_TOL", "NO_ROLLOFF", "compare_realisations", "covering_band",
            "dependence_verdict", "describe_variant", "design_realisation",
@@ -121,7 +122,7 @@ def with_realisation(problem: Problem, band=None, sections: int | None = None,
         new["sections"] = int(sections)
     if rolloff is not ...:
         new["rolloff"] = parse_rolloff(rolloff, "--rolloff")
-    return dataclasses.replace(problem, **new) if new else problem
+    return derive(problem, dataclasses.replace(problem, **new)) if new else problem
 
 
 def override_realisation(problem: Problem, band=None, sections: int | None = None,
