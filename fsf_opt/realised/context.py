@@ -39,8 +39,8 @@ from fsf_opt.realised.plant import Plant, realised_plant
 __all__ = ["DesignContext", "RealisedLoop", "build_loop", "context", "derive",
            "solve_plant_lqr"]
 
-#: Bytes of realised loops a context keeps (the most recently used channel sets; a loop of
-#: a large plant is three dense ``n x n`` matrices, 24 MB at 1000 states).
+#: Bytes of realised loops kept over all contexts (the most recently used ones; a loop of a
+#: large plant is three dense ``n x n`` matrices, 24 MB at 1000 states).
 LOOP_BYTES = 256 * 2**20
 
 
@@ -83,7 +83,7 @@ class DesignContext:
         self._problem = weakref.ref(problem)
         self._lock = threading.RLock()
         self._values: dict[Any, Any] = {}
-        self._loops: OrderedDict[tuple, RealisedLoop] = OrderedDict()
+        self._loops: dict[tuple, RealisedLoop] = {}
         self._building: dict[tuple, threading.Lock] = {}
         self._source: DesignContext | None = None  # shares its plant (:func:`derive`)
 
@@ -152,17 +152,11 @@ class DesignContext:
 
     def loop(self, channels: Sequence) -> RealisedLoop:
         """The realised loop of ``channels`` (:func:`build_loop`); the most recently used
-        loops are kept up to :data:`LOOP_BYTES` (at least one)."""
+        loops of all contexts are kept up to :data:`LOOP_BYTES` (at least one)."""
         key = tuple(channels)
-        with self._lock:
-            if key in self._loops:
-                self._loops.move_to_end(key)
-                return self._loops[key]
         loop = self._once(self._loops, key, lambda: build_loop(
             self.problem, self.plant, key, *self.weights))
-        with self._lock:
-            while len(self._loops) > 1 and sum(map(_nbytes, self._loops.values())) > LOOP_BYTES:
-                self._loops.popitem(last=False)
+        _keep_loop(self, key, loop)
         return loop
 
     def index(self, channels: Sequence, gain) -> ClosedLoopCost:
@@ -182,6 +176,30 @@ class DesignContext:
 
 def _nbytes(loop: RealisedLoop) -> int:
     return sum(a.nbytes for a in (loop.A, loop.B, loop.C, loop.Q, loop.X0))
+
+
+#: The loops kept, least recently used first: ``(id(context), channels) -> (weak
+#: reference to the context, bytes)``.
+_KEPT_LOOPS: OrderedDict[tuple, tuple[weakref.ref, int]] = OrderedDict()
+_LOOPS_LOCK = threading.Lock()
+
+
+def _keep_loop(ctx: DesignContext, key: tuple, loop: RealisedLoop) -> None:
+    """Mark ``loop`` as the most recently used and drop the least recently used loops
+    (of any context) beyond :data:`LOOP_BYTES`."""
+    with _LOOPS_LOCK:
+        for k in [k for k, (ref, _) in _KEPT_LOOPS.items() if ref() is None]:
+            del _KEPT_LOOPS[k]
+        _KEPT_LOOPS[(id(ctx), key)] = (weakref.ref(ctx), _nbytes(loop))
+        _KEPT_LOOPS.move_to_end((id(ctx), key))
+        total = sum(n for _, n in _KEPT_LOOPS.values())
+        while len(_KEPT_LOOPS) > 1 and total > LOOP_BYTES:
+            (_, k), (ref, n) = _KEPT_LOOPS.popitem(last=False)
+            total -= n
+            owner = ref()
+            if owner is not None:
+                with owner._lock:
+                    owner._loops.pop(k, None)
 
 
 _REGISTRY: dict[int, DesignContext] = {}
@@ -220,10 +238,10 @@ def derive(parent: Problem, child: Problem) -> Problem:
             and not parent.structure.is_viscoelastic and child.Q is parent.Q
             and child.R is parent.R and child.X0_spec is parent.X0_spec)
     if same:
-        kid = context(child)
+        kid, src = context(child), context(parent)
         with kid._lock:
             if not kid._values:
-                kid._source = context(parent)
+                kid._source = src
     return child
 
 
