@@ -133,3 +133,24 @@ def test_loops_are_kept_up_to_their_byte_budget(monkeypatch):
     assert context(p).loop(two) is not first          # the budget keeps only the newest
     assert context(p).loop(one) is not first          # so the first was dropped: rebuilt
     np.testing.assert_array_equal(context(p).loop(one).A, first.A)
+
+
+def test_threads_asking_at_once_build_once():
+    import threading
+    import time
+
+    c = context(load_problem("two_dof"))
+    builds = []
+
+    def slow():
+        builds.append(1)
+        time.sleep(0.05)
+        return object()
+    got = []
+    threads = [threading.Thread(target=lambda: got.append(c.remember("x", slow)))
+               for _ in range(3)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert len(builds) == 1 and len(got) == 3 and len({id(g) for g in got}) == 1
