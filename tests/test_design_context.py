@@ -108,8 +108,12 @@ def test_a_design_run_builds_the_plant_and_solves_the_care_once(monkeypatch, tmp
     from fsf_opt.commands.cli import main
 
     counts, keys = _count_builds(monkeypatch)
+    gc.collect()
+    before = set(ctx_mod._REGISTRY)
     assert main(["design", name, "--method", "nlp", "--out", str(tmp_path / "d"),
                  "--quiet"]) == 0
+    gc.collect()
+    assert set(ctx_mod._REGISTRY) <= before      # the run's contexts went with its problems
     assert json.loads((tmp_path / "d" / "design.json").read_text())["objective"]["ratio"] > 1
     assert counts["realised_plant"] == 1 and counts["_solve_lqr"] == 1
     for kind in ("build_loop", "IdealLoop", "closed_loop_cost"):
@@ -154,3 +158,18 @@ def test_threads_asking_at_once_build_once():
     for t in threads:
         t.join()
     assert len(builds) == 1 and len(got) == 3 and len({id(g) for g in got}) == 1
+
+
+def test_a_derived_problem_keeps_no_context_alive():
+    """The screening realisation is kept by its parent's context and shares its plant: once
+    the parent problem is gone both contexts are (no reference cycle through the
+    registry)."""
+    from fsf_opt.optimise.selection import screening_problem
+
+    p = load_problem("abe_beam")
+    s = screening_problem(p)
+    assert s is not p and context(s).plant is context(p).plant
+    keys = {id(p), id(s)}
+    del p, s
+    gc.collect()
+    assert not keys & set(ctx_mod._REGISTRY)

@@ -85,7 +85,7 @@ class DesignContext:
         self._values: dict[Any, Any] = {}
         self._loops: dict[tuple, RealisedLoop] = {}
         self._building: dict[tuple, threading.Lock] = {}
-        self._source: DesignContext | None = None  # shares its plant (:func:`derive`)
+        self._source: weakref.ref | None = None  # the context it shares its plant with
 
     @property
     def problem(self) -> Problem:
@@ -119,7 +119,7 @@ class DesignContext:
         """A value that depends on the plant only: the source context's (:func:`derive`)
         while its problem is alive, else built here."""
         def get():
-            src = self._source
+            src = self._source() if self._source is not None else None
             if src is not None and src._problem() is not None:
                 return getattr(src, name)
             return build()
@@ -241,7 +241,7 @@ def derive(parent: Problem, child: Problem) -> Problem:
         kid, src = context(child), context(parent)
         with kid._lock:
             if not kid._values:
-                kid._source = src
+                kid._source = weakref.ref(src)  # weak: a parent may keep the child
     return child
 
 
