@@ -5,18 +5,24 @@ certificate, report) holds the same :class:`~fsf_opt.model.problem.Problem` obje
 each needs the realised plant in modal coordinates, its weights, the LQR solution of the
 plant and the realised loops of a few channel sets.  :func:`context` gives the one
 :class:`DesignContext` of a problem object, which builds each of those on first use and
-keeps it: the plant is built once per problem object (per distinct realisation: the
-nominal problem, its screening realisation and its design model are distinct objects),
-the CARE is solved once, and a loop once per channel set.
+keeps it: the plant is built once per problem object, the CARE is solved once, a loop
+once per channel set and an index once per channel set and gain.  A problem that differs
+from another only in the realisation of the channel filters (:func:`derive`: a
+realisation variant, the screening realisation) shares that problem's plant and CARE when
+the plant does not depend on them (no viscoelastic term); otherwise each distinct
+realisation builds its own.
 
 The contexts are the one registry of per-problem values in the package, with one
 eviction rule: a context lives exactly as long as its problem object (it holds the
-problem by a weak reference and is dropped when the problem is collected).  Higher
-layers keep what they derive from a problem there too (:meth:`DesignContext.remember`:
-the screening realisation, the LQR of a truncated plant, the ideal loops).
+problem by a weak reference and is dropped when the problem is collected).  Only the
+realised loops, the one large item kept per channel set, are further bounded, by
+:data:`LOOP_BYTES` over all contexts (least recently used dropped, rebuilt on demand).
+Higher layers keep what they derive from a problem there too
+(:meth:`DesignContext.remember`: the screening realisation, the LQR of a truncated
+plant, the ideal loops).
 
-Everything a context hands out is read-only (its arrays are not writeable), so a stage
-cannot change what the next one sees.
+The plant, the weights, the LQR solution and the loops are read-only (their arrays are
+not writeable), so a stage cannot change what the next one sees.
 """
 
 from __future__ import annotations
@@ -146,9 +152,13 @@ class DesignContext:
 
     @property
     def lqr(self):
-        """The plant's full-state LQR solution (:func:`solve_plant_lqr`)."""
-        return self._plant_value("lqr", lambda: solve_plant_lqr(self.problem, self.plant,
-                                                                *self.weights))
+        """The plant's full-state LQR solution (:func:`solve_plant_lqr`; ``S``, ``K``
+        read-only)."""
+        def build():
+            cost = solve_plant_lqr(self.problem, self.plant, *self.weights)
+            _frozen(*(a for a in (cost.S, cost.K) if isinstance(a, np.ndarray)))
+            return cost
+        return self._plant_value("lqr", build)
 
     def loop(self, channels: Sequence) -> RealisedLoop:
         """The realised loop of ``channels`` (:func:`build_loop`); the most recently used
