@@ -173,3 +173,16 @@ def test_a_derived_problem_keeps_no_context_alive():
     del p, s
     gc.collect()
     assert not keys & set(ctx_mod._REGISTRY)
+
+
+def test_the_design_model_is_one_object_per_problem(tmp_path):
+    from fsf_opt.optimise.methods import design_model_of
+    from problems import PROBLEM_DIR
+
+    path = tmp_path / "beam.toml"
+    path.write_text((PROBLEM_DIR / "cantilever_beam.toml").read_text()
+                    + "\n[design_model]\nmodes = 16\n")
+    p = load_problem(str(path))
+    model = design_model_of(p)
+    assert model is design_model_of(p) and model.structure.n_dof < p.structure.n_dof
+    assert design_model_of(load_problem(str(path))) is not model

@@ -150,9 +150,10 @@ def realisation_summary(shipped: Problem, problem: Problem, design: Design) -> d
     out = compare_realisations(shipped, design, own=problem)
     if not out.get("skipped") or problem.design_modes is None:
         return out
-    from fsf_opt.model.design_model import design_model
+    from fsf_opt.optimise.methods import design_model_of
 
-    model = compare_realisations(design_model(shipped), design, own=design_model(problem))
+    model = compare_realisations(design_model_of(shipped), design,
+                                 own=design_model_of(problem))
     return dict(model, on="design model", full_model_skipped=out["skipped"])
 
 

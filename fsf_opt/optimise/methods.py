@@ -76,10 +76,19 @@ def _design_problem(problem: Problem, method: str, progress) -> Problem:
     (not for the full-state ``lqr``, which is the full model's CARE), else itself."""
     if problem.design_modes is None or method == "lqr":
         return problem
-    from fsf_opt.model.design_model import design_model
-
     return timed_stage(progress, f"design model: the {problem.design_modes} lowest of "
-                       f"{problem.structure.n_dof} modes", lambda: design_model(problem))
+                       f"{problem.structure.n_dof} modes", lambda: design_model_of(problem))
+
+
+def design_model_of(problem: Problem) -> Problem:
+    """The ``[design_model]`` truncation of ``problem``
+    (:func:`fsf_opt.model.design_model.design_model`), one object per problem object (kept
+    by its design context), so that every stage scores on the same design model and its
+    plant and CARE are built once."""
+    from fsf_opt.model.design_model import design_model
+    from fsf_opt.realised.context import context
+
+    return context(problem).remember("design model", lambda: design_model(problem))
 
 
 def _on_full_model(full: Problem, model: Problem, design: Design) -> Design:
