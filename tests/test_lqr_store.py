@@ -7,7 +7,7 @@ import json
 import pytest
 
 from fsf_opt import load_problem
-from fsf_opt.realised import evaluate, lqr_store
+from fsf_opt.realised import context, evaluate, lqr_store
 
 
 @pytest.fixture
@@ -25,7 +25,7 @@ def test_solved_once_across_problem_objects(store, monkeypatch):
     J, err = evaluate.lqr_value(load_problem("two_dof"))
     files = list(store.glob("lqr-*.json"))
     assert len(files) == 1 and json.loads(files[0].read_text())["J_lqr"] == J
-    monkeypatch.setattr(evaluate, "_solve_lqr", _no_care)
+    monkeypatch.setattr(context, "_solve_lqr", _no_care)
     assert evaluate.lqr_value(load_problem("two_dof")) == (J, err)
 
 
