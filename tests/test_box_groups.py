@@ -1,4 +1,4 @@
-"""Group isolation of Gershgorin disks (verification._box_groups) and the gap scaling:
+"""Group isolation of Gershgorin disks (verification.box._box_groups) and the gap scaling:
 equal eigenvalues are accounted for as a group, every eigenvalue lies in the shrunk
 disks, and a matrix with an eigenvalue outside the region is never passed."""
 
@@ -7,9 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from verification._box_bound import BoxBound
-from verification._box_groups import group_isolations
-from verification._robust_box import _try_box, analyse_box, gap_scaling
+from verification.box._box_bound import BoxBound
+from verification.box._box_groups import group_isolations
+from verification.box._robust_box import _try_box, analyse_box, gap_scaling
 
 
 def _bound(B: np.ndarray) -> BoxBound:
@@ -82,7 +82,7 @@ def _reference_groups(O, r, d, labels):
     from scipy.sparse import csr_matrix
     from scipy.sparse.csgraph import connected_components
 
-    from verification._box_groups import T_GROUPS
+    from verification.box._box_groups import T_GROUPS
 
     n = r.size
     ncomp = int(labels.max()) + 1

@@ -12,10 +12,10 @@ import pytest
 
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import load_problem
-from verification._affine_loop import loops_for
-from verification._box_bound import centre_parts
-from verification._box_taylor import taylor_bound
-from verification._robust_box import _split_axis, analyse_box, perron_scaling
+from verification.box._affine_loop import loops_for
+from verification.box._box_bound import centre_parts
+from verification.box._box_taylor import taylor_bound
+from verification.box._robust_box import _split_axis, analyse_box, perron_scaling
 
 ULP = np.finfo(float).eps
 
@@ -113,7 +113,7 @@ def test_abe_realistic_ideal_loop_proved_over_the_whole_box(tmp_path):
     the problem file: proved (about 8 CPU s; 8784 sub-boxes were not enough before)."""
     from fsf_opt.commands.cli import main
     from fsf_opt.realised.variants import design_realisation
-    from verification._robust_box import prove_box, required_angle
+    from verification.box._robust_box import prove_box, required_angle
 
     assert main(["design", "abe_beam_realistic", "--method", "nlp", "--quiet",
                  "--out", str(tmp_path)]) == 0
@@ -130,7 +130,7 @@ def test_abe_realistic_ideal_loop_proved_over_the_whole_box(tmp_path):
 def test_cached_quadratic_parts_match_the_direct_sums():
     """``BoxBound.quad_min`` / ``quad_size`` from the parts kept per box equal the direct
     sums over ``k, l`` (to rounding) for every direction."""
-    from verification._box_bound import BoxBound
+    from verification.box._box_bound import BoxBound
 
     rng = np.random.default_rng(1)
     n, K = 7, 5
@@ -153,7 +153,7 @@ def test_rounding_slack_covers_many_parameters():
     """The allowance of the sector test grows with the parameter count (quadratic terms):
     the old fixed 1e-13 up to 22 parameters, more beyond (a 40-element per-element box
     has 83)."""
-    from verification._box_bound import rounding_slack
+    from verification.box._box_bound import rounding_slack
 
     u = np.finfo(float).eps / 2
     assert rounding_slack(5) == 1e-13

@@ -12,11 +12,11 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import connected_components
 from test_robust_freq import _crossing_cases, _random_loop, crossing_box
 
-from verification import _robust_box as rb
-from verification._box_bound import _mul, sparse_mul
-from verification._box_groups import components
-from verification._box_taylor import taylor_bound
-from verification._robust_box import prove_box, required_angle
+from verification.box import _robust_box as rb
+from verification.box._box_bound import _mul, sparse_mul
+from verification.box._box_groups import components
+from verification.box._box_taylor import taylor_bound
+from verification.box._robust_box import prove_box, required_angle
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -1,4 +1,4 @@
-"""The second-order box bound (verification._box_taylor): every eigenvalue of ``A(q)``
+"""The second-order box bound (verification.box._box_taylor): every eigenvalue of ``A(q)``
 lies in its Gershgorin sets at sampled points, the proof still refutes nothing wrongly,
 and the Monte-Carlo evidence does not depend on the Dask scheduler."""
 
@@ -12,10 +12,10 @@ import pytest
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import problem_from_dict
 from fsf_opt.model.uncertainty import scaling_box
-from verification._affine_loop import loops_for
-from verification._box_taylor import _inv_bound, taylor_bound
-from verification._robust_box import analyse_box, prove_box, required_angle
-from verification._robust_cert import monte_carlo
+from verification.box._affine_loop import loops_for
+from verification.box._box_taylor import _inv_bound, taylor_bound
+from verification.box._robust_box import analyse_box, prove_box, required_angle
+from verification.robust._robust_cert import monte_carlo
 
 BASE = {
     "structure": {"kind": "matrices", "M": [[0.5, 0.0], [0.0, 0.5]],
@@ -86,8 +86,8 @@ def test_monte_carlo_same_on_every_scheduler(setup):
 def _reference_decoupled(lam, Phi, Psi, Z, w):
     """The second-order sums pair by pair, every product with its own rounding radius
     (the definition the factored products of ``_box_second.second_order`` must bound)."""
-    from verification._box_bound import _U, _mul
-    from verification._box_taylor import _decoupling
+    from verification.box._box_bound import _U, _mul
+    from verification.box._box_taylor import _decoupling
 
     n, K = lam.size, len(Phi)
     S, _, dec = _decoupling(lam, Phi, w)
@@ -112,11 +112,11 @@ def _reference_decoupled(lam, Phi, Psi, Z, w):
 @pytest.mark.parametrize("seed", range(6))
 def test_factored_products_match_the_pairwise_sums(seed):
     """The second-order products through the rank-``N`` factors ``Phi_k = fl(WL Y_k)``
-    (:mod:`verification._box_second`) give the pairwise values (to rounding), and their
+    (:mod:`verification.box._box_second`) give the pairwise values (to rounding), and their
     radii cover both the pairwise radii and the error against the products evaluated in
     extended precision (the floating-point ``Phi_k`` and ``S_l`` taken as exact)."""
-    import verification._box_taylor as bt
-    from verification._box_second import second_order
+    import verification.box._box_taylor as bt
+    from verification.box._box_second import second_order
 
     rng = np.random.default_rng(seed)
     n, N, K = 12, 4, 3

@@ -9,8 +9,9 @@ import pytest
 
 from fsf_opt import InputError
 from fsf_opt.commands.cli import main
+from fsf_opt.fractional.design import ideal_loop_matrix
 from fsf_opt.thesis.baseline import reduced_baseline, transform_baseline
-from verification.design import certify_design, ideal_loop_matrix
+from verification.design import certify_design
 
 
 @pytest.mark.parametrize("fixture", ["two_dof", "two_dof_visco"])

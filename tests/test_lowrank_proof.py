@@ -18,13 +18,13 @@ import pytest
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import load_problem
 from fsf_opt.realised.variants import design_realisation
-from verification._affine_loop import loops_for
-from verification._lowrank_bounds import controller_variation, permanent_excess
-from verification._lowrank_model import lowrank_loop, lowrank_value, not_applicable
-from verification._lowrank_proof import prove_lowrank, tail_bound, tail_radius
-from verification._nyquist_bounds import channel_values
-from verification._nyquist_cert import modal_data
-from verification._worst_case import angle_margin, worst_case
+from verification.box._affine_loop import loops_for
+from verification.box._worst_case import angle_margin, worst_case
+from verification.lowrank._lowrank_bounds import controller_variation, permanent_excess
+from verification.lowrank._lowrank_model import lowrank_loop, lowrank_value, not_applicable
+from verification.lowrank._lowrank_proof import prove_lowrank, tail_bound, tail_radius
+from verification.nyquist._nyquist_bounds import channel_values
+from verification.nyquist._nyquist_cert import modal_data
 
 DATA = Path(__file__).parent / "data" / "abe_realistic_nlp"
 FLOOR = 1e-3

@@ -1,4 +1,4 @@
-"""The modal Nyquist certificate (verification._nyquist*) against the dense certificates.
+"""The modal Nyquist certificate (verification.nyquist._nyquist*) against the dense certificates.
 
 Small beams with modal damping (``with_modal_damping``, as ``[weights] damping_ratio``
 builds it) are certified both ways: the verdicts agree, the dense least damping ratio lies
@@ -21,9 +21,9 @@ from fsf_opt.model.problem_sections import with_modal_damping
 from fsf_opt.model.rolloff import RollOff
 from fsf_opt.model.structure import Structure
 from fsf_opt.realised.evaluate import realised_loop
-from verification import _nyquist
-from verification._nyquist_cert import METHOD, modal_loop
 from verification.design import certify_design
+from verification.nyquist import _nyquist
+from verification.nyquist._nyquist_cert import METHOD, modal_loop
 
 
 def _damped(problem, zeta, **changes):
@@ -159,7 +159,7 @@ def test_segment_cap_gives_inconclusive(beam, monkeypatch):
 
 
 def test_route_thresholds_and_refusals(beam, two_dof, two_dof_visco, monkeypatch):
-    import verification._nyquist_cert as nc
+    import verification.nyquist as nc
 
     design = _design(beam, [("y6", "1/2")], [[1.0]])
     small = certify_design(beam, design, loop="realised")
@@ -202,7 +202,7 @@ def test_channels_of_one_order_are_grouped(beam2, kind):
     channel per order and input; the return difference is the same function and the
     certificate agrees with the dense one."""
     from fsf_opt.optimise.methods import make_design
-    from verification._nyquist_bounds import point_values
+    from verification.nyquist._nyquist_bounds import point_values
 
     beam2 = dataclasses.replace(beam2, R=np.eye(2))
     design = make_design(beam2, "lqr")
@@ -222,7 +222,7 @@ def test_channels_of_one_order_are_grouped(beam2, kind):
 def _ungrouped(problem, design):
     """The ModalLoop fields of ``design`` with one channel per design channel."""
     s = problem.structure
-    from verification._nyquist_cert import _factors, modal_data
+    from verification.nyquist._nyquist_cert import _factors, modal_data
 
     phi = modal_data(problem)["phi"]
     idx = [s.dof_index(ch.dof) for ch in design.channels]

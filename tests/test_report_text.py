@@ -13,7 +13,8 @@ from matplotlib.figure import Figure
 
 from fsf_opt.thesis.baseline import transform_baseline
 from verification import certify
-from verification.design import DesignCertificate, _sentence, certify_design
+from verification.design import DesignCertificate, certify_design
+from verification.design._findings import _sentence
 from verification.report import GLOSSARY, markdown, pole_map
 
 TERMS = ("smf LMI", "realified X", "generic SDP", "modal blocks + perturbation bound",

@@ -20,9 +20,9 @@ from fsf_opt.commands.cli import main
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import problem_from_dict
 from fsf_opt.model.uncertainty import Uncertainty, scaling_box
-from verification._affine_loop import loops_for
-from verification._robust_cert import loop_verdict
-from verification._worst_case import angle_margin
+from verification.box._affine_loop import loops_for
+from verification.box._worst_case import angle_margin
+from verification.robust._robust_cert import loop_verdict
 
 BASE = {
     "structure": {"kind": "matrices", "M": [[0.5, 0.0], [0.0, 0.5]],

@@ -81,9 +81,9 @@ def test_robustness_costs_on_the_shipped_case():
     design meets the floor at that point and on every sample, at a price in J/J_lqr."""
     from fsf_opt.commands.robust_design import make_robust_design
     from fsf_opt.optimise.methods import make_design
-    from verification._affine_loop import loops_for
-    from verification._eigen import eigen_test
-    from verification._worst_case import worst_case
+    from verification.box._affine_loop import loops_for
+    from verification.box._worst_case import worst_case
+    from verification.eigen._eigen import eigen_test
 
     p = load_problem(CASE)
     unc = p.uncertainty

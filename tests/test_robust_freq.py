@@ -1,9 +1,9 @@
 """Known answers of the frequency-domain segment proof and the hybrid box proof (issue 9).
 
-* :func:`verification._freq_pencil.exclude_segment` on a 1-DOF oscillator whose damping
+* :func:`verification.box._freq_pencil.exclude_segment` on a 1-DOF oscillator whose damping
   ratio ``c / (2 sqrt(k m))`` is the parameter: proved when the whole range is above
   the floor, never proved when it crosses the floor (an eigenvalue lies on the ray);
-* the hybrid proof (:mod:`verification._box_hybrid`) on the realised loop of the ABE
+* the hybrid proof (:mod:`verification.box._box_hybrid`) on the realised loop of the ABE
   realistic NLP design: a sub-box the eigenvalue box proof alone cannot prove is proved;
 * adversarial random loops near the floor with the hybrid tried on every failing
   sub-box: "robust" never where a sampled point is below the floor.
@@ -17,10 +17,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from verification import _robust_box
-from verification._affine_loop import AffineLoop
-from verification._freq_pencil import exclude_segment
-from verification._robust_box import prove_box, required_angle
+from verification.box import _robust_box
+from verification.box._affine_loop import AffineLoop
+from verification.box._freq_pencil import exclude_segment
+from verification.box._robust_box import prove_box, required_angle
 
 DATA = Path(__file__).parent / "data" / "abe_realistic_nlp"
 
@@ -70,7 +70,7 @@ def abe_realised():
     from fsf_opt.fractional.design import Design
     from fsf_opt.model.problem import load_problem
     from fsf_opt.realised.variants import design_realisation
-    from verification._affine_loop import realised_affine_loop
+    from verification.box._affine_loop import realised_affine_loop
 
     design = Design.read(DATA)
     problem = design_realisation(load_problem(design.problem), design)

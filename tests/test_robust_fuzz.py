@@ -1,7 +1,7 @@
 """Adversarial check of the robust box verdicts (issue 9: never "robust" with an unstable point).
 
 Random mass-spring-damper loops with non-collocated feedback, written directly as
-:class:`verification._affine_loop.AffineLoop` (``A(q) = A_fix + P M(q)^-1 F(q)`` with two
+:class:`verification.box._affine_loop.AffineLoop` (``A(q) = A_fix + P M(q)^-1 F(q)`` with two
 to three parameters entering ``M`` and ``F`` affinely).  Each box is placed so that its
 far corner sits within +-1 % of the stability (or damping-floor) boundary along the box
 diagonal.  The truth is decided independently of the proof: the exact spectrum at a dense
@@ -24,8 +24,8 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from verification._affine_loop import AffineLoop
-from verification._robust_cert import loop_verdict
+from verification.box._affine_loop import AffineLoop
+from verification.robust._robust_cert import loop_verdict
 
 N_DOF = 3
 
@@ -142,7 +142,7 @@ def _ideal_case(rng: np.random.Generator):
     from fsf_opt.fractional.design import Design
     from fsf_opt.model.problem import problem_from_dict
     from fsf_opt.model.uncertainty import Parameter, Uncertainty
-    from verification._affine_loop import ideal_affine_loop
+    from verification.box._affine_loop import ideal_affine_loop
 
     N = N_DOF
     X = rng.normal(size=(N, N))
@@ -167,7 +167,7 @@ def _ideal_case(rng: np.random.Generator):
 
 
 def _ideal_margin(loop: AffineLoop, q, floor: float) -> float:
-    from verification._robust_box import required_angle
+    from verification.box._robust_box import required_angle
 
     lam = np.linalg.eigvals(loop.matrix(np.asarray(q, float)))
     return float(np.min(np.abs(np.angle(lam))) - required_angle("ideal", loop.order, floor))

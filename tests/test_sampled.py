@@ -20,9 +20,9 @@ from fsf_opt.realised.discrete import discretise
 from fsf_opt.realised.evaluate import objective
 from fsf_opt.realised.sampled import sampled_cost, sampled_loop, simulate_structure_sampled
 from fsf_opt.realised.simulate import simulate_structure_realised
-from verification._rates import certified_range
-from verification._sampled import certify_sampled, recheck_discrete
 from verification.design import certify_design
+from verification.sampled._rates import certified_range
+from verification.sampled._sampled import certify_sampled, recheck_discrete
 
 
 def _loop(problem, design, rate, method="tustin", delay=False, memory=None):

@@ -9,8 +9,8 @@ import pytest
 from fsf_opt.fractional.design import Design
 from fsf_opt.model.problem import load_problem
 from problems import PROBLEM_DIR
-from verification._truth_nominal import truth_nominal, truth_nominal_findings
 from verification.design import certify_design
+from verification.design._truth_nominal import truth_nominal, truth_nominal_findings
 
 DATA = Path(__file__).parent / "data" / "abe_realistic_nlp"
 

@@ -322,7 +322,7 @@ def test_similarity_beyond_the_double_range_is_not_certified():
 
 
 def test_scaling_that_would_lose_entries_is_flagged_not_used():
-    from verification._balance import balance
+    from verification.eigen._balance import balance
 
     A = np.array([[2.0**1000, 2.0**-1000], [2.0**-1000, -1.0]])
     bal = balance(A)

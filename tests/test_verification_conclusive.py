@@ -11,8 +11,8 @@ import numpy as np
 import pytest
 
 from verification import certify, certify_common
-from verification._residual import accurate_residual, inverse_bound, split_product
 from verification.design import DesignCertificate
+from verification.modal._residual import accurate_residual, inverse_bound, split_product
 from verification.report import markdown
 
 Q = 0.5

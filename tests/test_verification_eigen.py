@@ -7,7 +7,7 @@ import pytest
 
 from fsf_opt._errors import InputError
 from verification import certify, eigen_test
-from verification._eigen import sector_distance
+from verification.eigen._eigen import sector_distance
 
 
 def pair(z: complex) -> np.ndarray:

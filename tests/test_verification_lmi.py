@@ -14,9 +14,9 @@ import scipy.linalg as sla
 
 from fsf_opt._errors import InputError
 from verification import certify
-from verification._balance import balance, balance_common
-from verification._lmi import lmi_blocks
-from verification._sdp import solve_lmi
+from verification.eigen._balance import balance, balance_common
+from verification.lmi._lmi import lmi_blocks
+from verification.lmi._sdp import solve_lmi
 
 
 def pair(z: complex) -> np.ndarray:

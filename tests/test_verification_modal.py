@@ -16,8 +16,8 @@ import pytest
 import scipy.linalg as sla
 
 from verification import certify
-from verification._balance import balance
-from verification._modal import modal_certificate
+from verification.eigen._balance import balance
+from verification.modal._modal import modal_certificate
 
 
 def chain_fractional(ndof: int, alpha: float) -> np.ndarray:

@@ -9,7 +9,7 @@ import pytest
 import scipy.linalg as sla
 
 from verification import certify, eigen_test
-from verification._balance import balance, log2_fro
+from verification.eigen._balance import balance, log2_fro
 
 SPIRAL = np.array([[-1.0, 3.0], [-3.0, -1.0]])
 SPIRAL_MARGIN = math.pi - math.atan(3.0) - math.pi / 4  # 1.107 rad at q = 1/2

@@ -129,7 +129,7 @@ class Certificate:
         the verdict ``"inconclusive"``).
     margin_enclosure : (float, float) or None
         Rigorous enclosure ``[lo, hi]`` of the angular margin when the verified
-        layer (:mod:`verification._verified`) decided, else None.
+        layer (:mod:`verification.eigen._verified`) decided, else None.
     X : ndarray or None
         The verified certificate matrix for the *original* ``A`` when one was
         formed (realified ``[[Xr, -Xi], [Xi, Xr]]`` for ``0 < order < 1``); not

@@ -2,9 +2,9 @@
 
 The order of checks (``method="auto"``): the exact eigen test (Matignon 1996)
 always; if it says unstable, nothing else is attempted and the verdict is
-``"unstable"``.  Otherwise the generic SDP (:mod:`verification._lmi`) for
+``"unstable"``.  Otherwise the generic SDP (:mod:`verification.lmi._lmi`) for
 ``n <= sdp_max_n``, falling back to the modal certificate
-(:mod:`verification._modal`); beyond ``sdp_max_n`` the modal certificate only.
+(:mod:`verification.modal._modal`); beyond ``sdp_max_n`` the modal certificate only.
 An explicitly requested method (``"sdp"``, ``"lu-chen"``, ``"modal"``) is run
 even when the eigen test says unstable, as a cross-check; the verdict is then
 still ``"unstable"``.  When the eigen test cannot decide (eigenvalues that cannot
@@ -14,7 +14,7 @@ none resolvably unstable) the verdict is ``"inconclusive"``, with the reason.
 **Verified layer.**  When that verdict is ``"inconclusive"`` (or ``"unstable"``
 for ``n <= 60`` with weak evidence, as a confirmation: no eigenvalue inside the sector
 by ``1e6`` times its error radius), the sector test is decided again on
-rigorous Arb enclosures (:mod:`verification._verified`) within a budget
+rigorous Arb enclosures (:mod:`verification.eigen._verified`) within a budget
 (``verified_max_n``, ``verified_seconds``).  Its decision replaces the
 floating-point one: ``"certified"`` with ``method`` ``"verified enclosure, N
 bits"`` (or ``"exact ..."``), or ``"unstable"``; ``margin_enclosure`` is then a
@@ -36,13 +36,10 @@ import numpy as np
 from fsf_opt._errors import InputError
 from fsf_opt._validate import as_square_matrix, check_options, check_order, check_positive
 
-from ._balance import Balanced
 from ._certificate import Certificate, verdict_from
-from ._eigen import EigenReport, Spectrum, analyse, sector_distance
-from ._lmi import default_form
-from ._modal import modal_certificate
-from ._sdp import solve_lmi
-from ._verified import Verified, verify
+from .eigen import Balanced, EigenReport, Spectrum, Verified, analyse, sector_distance, verify
+from .lmi import default_form, solve_lmi
+from .modal import modal_certificate
 
 __all__ = ["certify", "METHODS", "SDP", "MODAL", "EIGEN", "run_attempts", "assemble"]
 
@@ -223,7 +220,7 @@ def certify(
         ``"eigen"``: eigen test only (never "certified"); ``"auto"``: see the
         module docstring.
     rel_margin : float
-        Relative margin of the numpy re-check (:mod:`verification._lmi`).
+        Relative margin of the numpy re-check (:mod:`verification.lmi._lmi`).
     solver_options : mapping, optional
         Clarabel options passed through cvxpy (e.g. ``{"max_iter": 50}``).
     loop : str
@@ -255,8 +252,8 @@ def certify(
     References
     ----------
     Matignon (1996); Sabatier, Moze, Farges (2010); Lu, Chen (2010); Moze,
-    Sabatier, Oustaloup (2007): see :mod:`verification._eigen` and
-    :mod:`verification._lmi`.
+    Sabatier, Oustaloup (2007): see :mod:`verification.eigen._eigen` and
+    :mod:`verification.lmi._lmi`.
     """
     t0 = time.perf_counter()
     A = as_square_matrix(A)

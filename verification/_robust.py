@@ -3,7 +3,7 @@ r"""Robust stability over a set of matrices: common certificate plus sampled eig
 Two kinds of evidence, reported separately and honestly:
 
 * **Common LMI certificate** (generic SDP, small ``n`` only): one unknown set
-  (one ``X``) satisfying the LMI of :mod:`verification._lmi` for every vertex
+  (one ``X``) satisfying the LMI of :mod:`verification.lmi._lmi` for every vertex
   matrix :math:`A_k`.  Every form is affine in ``A``, so
   :math:`\mathcal L(\sum_k w_k A_k, X) = \sum_k w_k \mathcal L(A_k, X) \prec 0`
   for :math:`w_k \ge 0, \sum w_k = 1`: the certificate covers the whole
@@ -11,7 +11,7 @@ Two kinds of evidence, reported separately and honestly:
   polytope contains every matrix of a physical parameter box (``A`` is usually
   not affine in mass or stiffness) is for the caller to argue; the report says
   "convex hull of the given vertex matrices", nothing more.  The vertices share
-  one balancing similarity and scale (:func:`verification._balance.balance_common`).
+  one balancing similarity and scale (:func:`verification.eigen._balance.balance_common`).
 * **Eigen test** (Matignon 1996) at every vertex and at seeded random samples
   (given as matrices, or drawn by a callable ``sample(rng) -> A``; by default
   random convex combinations of the vertices).  This is *sampled evidence*,
@@ -33,12 +33,10 @@ import numpy as np
 from fsf_opt._errors import InputError
 from fsf_opt._validate import as_square_matrix, check_options, check_order, check_positive
 
-from ._balance import balance_common
 from ._certificate import Certificate, verdict_from
 from ._certify import SDP
-from ._eigen import analyse
-from ._lmi import default_form
-from ._sdp import solve_lmi
+from .eigen import analyse, balance_common
+from .lmi import default_form, solve_lmi
 
 __all__ = ["certify_common", "COMMON"]
 

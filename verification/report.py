@@ -52,7 +52,7 @@ def markdown(
             f"{r.margin_rad:.3e} | {r.distance_margin:.3e} | {r.wall_s:.2f} |"
         )
     if getattr(cert, "robust_box", None):
-        from ._robust_cert import robust_table
+        from .robust import robust_table
 
         lines += ["", "## Robust box certificate", ""] + robust_table(cert.robust_box)
     lines += ["", "## Re-checks", ""]

@@ -3,7 +3,7 @@
 Writes ``controller.json`` and ``controller.h`` (:mod:`fsf_opt.realised.controller_export`)
 for the design's realised controller discretised at ``--rate`` Hz
 (:mod:`fsf_opt.realised.discrete`), certifies the sampled-data loop with the rate sweep
-(:mod:`verification._rates`) and, with ``--plot``, writes ``responses.png``: the
+(:mod:`verification.sampled`) and, with ``--plot``, writes ``responses.png``: the
 sampled-data loop against the continuous realised loop from a unit displacement of the
 first channel's DOF.  Exit 0 when the sampled-data loop is certified, 1 otherwise (the
 files are written either way), 2 on bad input.
@@ -78,14 +78,14 @@ def run_implement(args: argparse.Namespace) -> int:
     # (scipy.signal, cvxpy), so that a bad design file is refused without their import cost
     from fsf_opt.realised.controller_export import controller_files
     from fsf_opt.realised.discrete import band_warning, discretise
-    from verification._findings import _nearest_modes
-    from verification._rates import sampled_part
+    from verification.design import nearest_modes
+    from verification.sampled import sampled_part
 
     rate = check_rate_for(problem, rate)
     ctrl = discretise(problem, design, rate, method=args.discretise, memory=args.memory)
     files = controller_files(ctrl, problem=problem, design=design, delay=args.delay)
     cert, _, text, _ = sampled_part(
-        problem, design, rate, nearest=_nearest_modes, method=args.discretise,
+        problem, design, rate, nearest=nearest_modes, method=args.discretise,
         memory=args.memory, delay=args.delay, scheduler=args.scheduler,
         sweep=not args.no_sweep)
     print(f"{problem.name} ({design.method}) at {rate:g} Hz, {args.discretise}: "

@@ -5,15 +5,15 @@ until a certificate passes; the optimiser may not import :mod:`verification`, so
 certificate is built here and handed in as a callable (:func:`box_check`):
 
 1. **refutation first** (cheap): the worst-case local search of the certificate
-   (:func:`verification._worst_case.worst_case`) on every loop over the box, and the
+   (:func:`verification.box.worst_case`) on every loop over the box, and the
    eigen test of the truth model at its nominal point; a point below the damping floor
    is returned at once as a new scenario;
 2. otherwise the **box certificate** of the design model's loops
-   (:func:`verification._robust_cert.robust_certificate`, within ``max_cpu`` CPU
+   (:func:`verification.robust.robust_certificate`, within ``max_cpu`` CPU
    seconds per loop) and of the truth model's loops over the same box, when the
    frequency-domain low-rank proof applies to it (:func:`truth_box_applies`; the
    40-element ABE beam); otherwise the truth model's loops are **certified at the
-   nominal parameters** (:mod:`verification._truth_nominal`).  ``robust`` (every box
+   nominal parameters** (:func:`verification.design.truth_nominal`).  ``robust`` (every box
    proved, or box proved and every truth loop certified with the floor met) ends the
    loop; the worst points of ``marginal`` / ``not robust`` loops become scenarios, a
    truth loop below the floor tightens the truth scenario; ``inconclusive`` without a
@@ -58,15 +58,13 @@ def resolve_box(problem, robust) -> tuple[Uncertainty, bool]:
 
 def damping_floor(problem, min_damping: float | None = None) -> float:
     """``--min-damping``, else ``[uncertainty] min_damping``, else the default floor."""
-    from verification.design import _floor
+    from verification.design import damping_floor as floor_of
 
-    return _floor(problem, min_damping)
+    return floor_of(problem, min_damping)
 
 
 def _worst_points(problem, design, unc, loop, floor, seed) -> list[np.ndarray]:
-    from verification._affine_loop import loops_for
-    from verification._robust_box import required_angle
-    from verification._worst_case import worst_case
+    from verification.box import loops_for, required_angle, worst_case
 
     out = []
     for al in loops_for(problem, design, unc, loop).values():
@@ -84,7 +82,7 @@ def box_check(problem, unc: Uncertainty, *, floor: float, loop: str = "both",
     :func:`~fsf_opt.optimise.robust_design.robust_optimise` (module docstring)."""
     from fsf_opt.optimise.robust_design import truth_scenario
     from fsf_opt.optimise.scenarios import scenario_loops
-    from verification._robust_cert import robust_certificate
+    from verification.robust import robust_certificate
 
     say = progress or (lambda _msg: None)
 
@@ -126,7 +124,7 @@ def truth_box_applies(problem, floor: float) -> bool:
     when the frequency-domain low-rank proof applies to it (about 12 CPU s per loop on
     the 40-element ABE beam); otherwise they are certified at the nominal parameters."""
     from fsf_opt.model.truth import truth_problem
-    from verification._lowrank_model import not_applicable
+    from verification.lowrank import not_applicable
 
     tp, _ = truth_problem(problem)
     return not_applicable(tp, tp.uncertainty or problem.uncertainty, floor) is None
@@ -134,12 +132,11 @@ def truth_box_applies(problem, floor: float) -> bool:
 
 def _truth_at_nominal(problem, design: Design, loop: str, floor: float, box: str) -> dict:
     """The truth model's part of the design loop's verdict: its loops certified at the
-    nominal parameters (:mod:`verification._truth_nominal`; a box proof of the 40-element
+    nominal parameters (:func:`verification.design.truth_nominal`; a box proof of the 40-element
     truth model does not close within a design round's budget).  ``robust`` needs the
     box verdict ``robust`` *and* every truth loop certified with the floor met; a truth
     loop below the floor or unstable is a cut on the truth scenario."""
-    from verification._truth_nominal import truth_nominal
-    from verification.design import certify_design
+    from verification.design import certify_design, truth_nominal
 
     tn = truth_nominal(problem, design, loop, floor, certify=certify_design)
     verdicts = [v["verdict"] for v in tn["loops"].values()]
@@ -186,7 +183,7 @@ _ORDER = ("not robust", "inconclusive", "marginal", "robust")
 def robust_columns(problem, design: Design, *, max_cpu: float) -> dict:
     """The bench columns ``robust`` (box certificate of the ideal and realised loops) and
     ``truth`` (the same on the truth model, then in brackets the worse nominal-parameter
-    verdict of its loops, :mod:`verification._truth_nominal`): the worse verdict of the
+    verdict of its loops, :func:`verification.design.truth_nominal`): the worse verdict of the
     loops, or ``"no box"`` / ``"no truth model"``; the certificate is capped at
     ``max_cpu`` CPU s per loop.
     An ``nlp-robust`` design's own final certificate is reused."""
@@ -196,7 +193,7 @@ def robust_columns(problem, design: Design, *, max_cpu: float) -> dict:
     own_cert = (design.info.get("robust") or {}).get("certificate") or {}
     loops = own_cert.get("loops")
     if not loops:
-        from verification._robust_cert import robust_certificate
+        from verification.robust import robust_certificate
 
         floor = damping_floor(problem)
         loops = robust_certificate(problem, design, unc, "both", floor=floor, max_cpu=max_cpu,
@@ -208,8 +205,7 @@ def robust_columns(problem, design: Design, *, max_cpu: float) -> dict:
     if unc.truth is not None:  # and the proof at the nominal parameters
         tn = own_cert.get("truth_nominal")
         if tn is None:
-            from verification._truth_nominal import truth_nominal
-            from verification.design import certify_design
+            from verification.design import certify_design, truth_nominal
 
             tn = truth_nominal(problem, design, "both", damping_floor(problem),
                                certify=certify_design)["loops"]

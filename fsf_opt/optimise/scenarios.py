@@ -9,7 +9,7 @@ ideal and/or the realised loop of the gain ``G`` meet the damping floor ``zeta``
 
 with ``theta = (pi/2 + asin zeta) / m`` for the ideal loop of base order ``1/m``
 (Matignon's sector widened to the floor, the region of
-:func:`verification._robust_box.required_angle`) and ``theta = pi/2 + asin zeta`` for
+:func:`verification.box.required_angle`) and ``theta = pi/2 + asin zeta`` for
 the realised (LTI) loop.  The ``k`` smallest angles of each loop are constrained (the
 set is re-chosen at every evaluation, as in :mod:`fsf_opt.optimise.ideal_margin`), with
 exact derivatives of simple eigenvalues (Wilkinson)::

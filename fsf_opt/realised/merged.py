@@ -18,7 +18,7 @@ its kernel is invariant with the dynamics ``I (x) Af`` there, hence
 
 The merged loop has ``k - m`` fewer filters per group, and none of the ``k - m``-fold
 eigenvalues ``eig(Af)`` that no parameter moves (they defeat a Gershgorin isolation of the
-realised loop: :mod:`verification._robust_box`).  ``Af`` is lower triangular (a cascade
+realised loop: :mod:`verification.box`).  ``Af`` is lower triangular (a cascade
 of first-order sections, and the roll-off's lags) with negative diagonal, so the dropped
 eigenvalues are exactly its diagonal: real, negative, damping ratio 1.
 :func:`merged_loop` checks that and returns them.
