@@ -81,3 +81,81 @@ def test_modules_and_functions_stay_small():
                     long.append(f"{name}:{node.lineno} {node.name} ({n} lines)")
     assert not big, f"modules over {MAX_MODULE_LINES} lines: {big}"
     assert not long, f"functions over {MAX_FUNCTION_LINES} lines of code: {long}"
+
+
+# The rooms whose private modules and names stay inside them (docs/architecture.md):
+# a subpackage of fsf_opt or verification is a room; the top-level modules of a package
+# form one more.  The base modules ``fsf_opt._*`` may be imported by everyone.
+BASE = "fsf_opt"
+
+
+def _room(module: str) -> str:
+    parts = module.split(".")
+    if len(parts) > 1 and (ROOT / parts[0] / parts[1] / "__init__.py").is_file():
+        return ".".join(parts[:2])
+    return parts[0]
+
+
+def _imported(module: str, is_package: bool, tree) -> list[tuple[int, str]]:
+    """``(line, dotted name)`` of every name imported by ``module``, relative imports
+    resolved."""
+    import ast
+
+    here = module.split(".") if is_package else module.split(".")[:-1]
+    out = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            out += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom):
+            if node.level:
+                base = here[:len(here) - node.level + 1] + ([node.module] if node.module else [])
+                source = ".".join(base)
+            else:
+                source = node.module
+            out += [(node.lineno, f"{source}.{a.name}") for a in node.names]
+    return out
+
+
+def _private_imports(module: str, is_package: bool, src: str) -> list[str]:
+    """Imports by ``module`` of a private module or name of another room."""
+    import ast
+
+    bad = []
+    for line, name in _imported(module, is_package, ast.parse(src)):
+        parts = name.split(".")
+        if parts[0] not in PACKAGES:
+            continue
+        private = [i for i, p in enumerate(parts) if p.startswith("_") and not p.startswith("__")]
+        if not private:
+            continue
+        owner = ".".join(parts[:private[0]])
+        if owner == BASE or module == owner or module.startswith(owner + "."):
+            continue
+        if _room(module) == _room(owner):
+            continue
+        bad.append(f"{module}:{line} imports {name}")
+    return bad
+
+
+def test_no_room_imports_a_private_module_of_another():
+    """What another room uses is public in its package's ``__init__`` (or a public module)."""
+    bad = []
+    for pkg in PACKAGES:
+        for path in sorted((ROOT / pkg).rglob("*.py")):
+            rel = path.relative_to(ROOT).with_suffix("")
+            is_package = rel.name == "__init__"
+            module = ".".join(rel.parent.parts if is_package else rel.parts)
+            bad += _private_imports(module, is_package, path.read_text())
+    assert not bad, "private imports across rooms:\n" + "\n".join(bad)
+
+
+def test_a_private_import_across_rooms_is_reported():
+    src = ("from verification.box._robust_box import prove_box\n"
+           "from fsf_opt.realised import performance\n"
+           "from fsf_opt._errors import InputError\n")
+    assert _private_imports("fsf_opt.commands.x", False, src) == [
+        "fsf_opt.commands.x:1 imports verification.box._robust_box.prove_box"]
+    inside = "from ._box_bound import _U\nfrom .._certificate import Certificate\n"
+    assert _private_imports("verification.box._x", False, inside) == []
+    assert _private_imports("verification.design._x", False, "from ..box._box_bound import U\n") \
+        == ["verification.design._x:1 imports verification.box._box_bound.U"]

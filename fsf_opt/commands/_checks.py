@@ -38,14 +38,14 @@ def check_float(value: float | None, option: str, low: float = 0.0, high: float 
 
 def check_scheduler(scheduler: str | None, option: str = "--scheduler") -> None:
     """A local scheduler name, or the address of a Dask scheduler that answers now."""
-    from fsf_opt.optimise.sweep import LOCAL_SCHEDULERS, _connect
+    from fsf_opt.optimise.sweep import LOCAL_SCHEDULERS, connect
 
     if scheduler is None or scheduler in LOCAL_SCHEDULERS:
         return
     if "://" not in scheduler and ":" not in scheduler:
         raise InputError(f"`{option}` must be one of {', '.join(LOCAL_SCHEDULERS)} or a Dask "
                          f"scheduler address such as tcp://HOST:8786; got {scheduler!r}")
-    _connect(scheduler, 5.0).close()
+    connect(scheduler, 5.0).close()
 
 
 def parse_sizes(text: str | None, family_bounds: dict[str, tuple[int, int]]) -> tuple | None:

@@ -11,7 +11,8 @@ from __future__ import annotations
 import numpy as np
 
 from fsf_opt._errors import SolverError
-from fsf_opt.realised.performance import _evaluate, deferred_gradient
+from fsf_opt.realised.performance import deferred_gradient
+from fsf_opt.realised.performance import evaluate_loop as _evaluate
 
 
 class NlpProblem:

@@ -14,10 +14,8 @@ from fsf_opt._linalg import lyap_from_schur as _lyap
 from fsf_opt._linalg import real_schur as _schur
 from fsf_opt.optimise._nlp_problem import NlpProblem
 from fsf_opt.realised.lqr_cost import lqr_cost
-from fsf_opt.realised.performance import (
-    _evaluate,
-    spectral_radius_from_schur,
-)
+from fsf_opt.realised.performance import evaluate_loop as _evaluate
+from fsf_opt.realised.performance import spectral_radius_from_schur
 
 _HOMOTOPY_IPOPT = {"tol": 1e-6, "acceptable_tol": 1e-4, "max_iter": 200}
 

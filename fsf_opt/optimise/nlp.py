@@ -100,7 +100,8 @@ from fsf_opt.optimise._nlp_problem import NlpProblem
 from fsf_opt.optimise._nlp_runner import SUCCESS_STATUSES, IpoptRunner
 from fsf_opt.optimise._nlp_start import closed_loop_alpha, initial_gain
 from fsf_opt.realised.lqr_cost import LqrCost, lqr_cost
-from fsf_opt.realised.performance import STABILITY_RTOL, _evaluate
+from fsf_opt.realised.performance import STABILITY_RTOL
+from fsf_opt.realised.performance import evaluate_loop as _evaluate
 
 __all__ = ["SUCCESS_STATUSES", "OutputFeedbackResult", "design_output_feedback"]
 

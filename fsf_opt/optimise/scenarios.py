@@ -173,7 +173,7 @@ class ScenarioMean:
 
     def values(self, F: np.ndarray) -> list[float]:
         """``J_s(F)`` of every scenario in the sum (``inf`` where its loop is unstable)."""
-        from fsf_opt.realised.performance import _evaluate
+        from fsf_opt.realised.performance import evaluate_loop as _evaluate
 
         F = np.asarray(F, dtype=np.float64)
         kw = {} if self.rtol is None else {"rtol": self.rtol}
@@ -181,7 +181,7 @@ class ScenarioMean:
                 for lp in self.loops]
 
     def __call__(self, F: np.ndarray) -> tuple[float, np.ndarray]:
-        from fsf_opt.realised.performance import _evaluate
+        from fsf_opt.realised.performance import evaluate_loop as _evaluate
 
         F = np.asarray(F, dtype=np.float64)
         key = F.tobytes()

@@ -237,7 +237,7 @@ class GroupPenalty:
 
 def _scale_weights(loop: BalancedLoop, F: np.ndarray, J_ref: float) -> np.ndarray:
     """``W_ij = sqrt(2 m R_ii (C L C')_jj / J_ref)`` at the gain ``F`` (1/scale of nlp)."""
-    from fsf_opt.realised.performance import _evaluate
+    from fsf_opt.realised.performance import evaluate_loop as _evaluate
 
     ev = _evaluate(loop.A, loop.B, loop.C, F, loop.Q, loop.R, loop.X0, gradient=True)
     if not ev.stable:  # pragma: no cover - callers pass a stabilising gain
@@ -333,7 +333,7 @@ def _prune(drop, active, groups, loop, F, screen, orders, min_decay, cut):
     """Drop the groups ``drop`` (weakest first) if the gain on the rest still stabilises
     the screening loop (modes above ``cut`` rad/s truncated); otherwise keep the strongest
     of them and try again.  Returns ``(pruned DOFs, active, loop, F)``."""
-    from fsf_opt.realised.performance import _evaluate
+    from fsf_opt.realised.performance import evaluate_loop as _evaluate
 
     while drop:
         keep = [i for i in range(len(active)) if i not in drop]

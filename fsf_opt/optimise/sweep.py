@@ -30,7 +30,7 @@ def task_seeds(seed: int, count: int) -> list[int]:
     return [int(c.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1)) for c in children]
 
 
-def _connect(address: str, timeout: float):
+def connect(address: str, timeout: float):
     try:
         from distributed import Client
     except ImportError:  # pragma: no cover - distributed is a declared dependency
@@ -99,7 +99,7 @@ def run_sweep(func: Callable[[Any], Any], tasks: Sequence[Any], *,
     if "://" not in scheduler and ":" not in scheduler:
         raise InputError(f"`scheduler` must be one of {', '.join(LOCAL_SCHEDULERS)} or a "
                          f"Dask scheduler address such as tcp://HOST:8786; got {scheduler!r}")
-    client = _connect(scheduler, connect_timeout)
+    client = connect(scheduler, connect_timeout)
     try:
         futures = client.map(func, tasks, pure=False)
         results = []

@@ -167,11 +167,11 @@ def _barrier(fac: SchurFactor, Bb: np.ndarray, Cb: np.ndarray, decay: float,
     return b, -2.0 * Bb.T @ (Pi @ Lam @ Cb.T)
 
 
-def _evaluate(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, Q: np.ndarray,
-              R: np.ndarray, X0: np.ndarray, *, gradient: bool,
-              rtol: float = STABILITY_RTOL, decay: float = 0.0,
-              barrier: bool = False, accurate: bool = False,
-              index_rtol: float = INDEX_RTOL) -> _Evaluation:
+def evaluate_loop(A: np.ndarray, B: np.ndarray, C: np.ndarray, F: np.ndarray, Q: np.ndarray,
+                  R: np.ndarray, X0: np.ndarray, *, gradient: bool,
+                  rtol: float = STABILITY_RTOL, decay: float = 0.0,
+                  barrier: bool = False, accurate: bool = False,
+                  index_rtol: float = INDEX_RTOL) -> _Evaluation:
     """Unvalidated core shared with :mod:`fsf_opt.optimise.nlp`.
 
     Everything is solved on the balanced closed loop (:mod:`fsf_opt.realised.lyapunov`).  With
@@ -367,7 +367,7 @@ _COST_CACHE_SIZE = 32
 
 def _cost(A, B, C, F, Q, R, X0, gradient, stability_rtol, index_rtol) -> ClosedLoopCost:
     """The body of :func:`closed_loop_cost` on validated inputs."""
-    ev = _evaluate(A, B, C, F, Q, R, X0, gradient=gradient, rtol=stability_rtol,
+    ev = evaluate_loop(A, B, C, F, Q, R, X0, gradient=gradient, rtol=stability_rtol,
                    accurate=True, index_rtol=index_rtol)
     if not ev.stable:
         return ClosedLoopCost(J=np.inf, P=None, A_cl=ev.A_cl, max_real_eig=ev.alpha,
