@@ -1,8 +1,9 @@
-"""The layer contract of docs/architecture.md, checked by import-linter.
+"""The layer contracts of docs/architecture.md, checked by import-linter, and the rule
+that no room imports another room's private modules.
 
 ``lint-imports`` reads ``[tool.importlinter]`` in pyproject.toml.  The second test shows
-that the contract can fail: a copy of the packages in which the model imports a
-command must be reported as BROKEN.
+that the contracts can fail: a copy of the packages in which the model imports a
+command, and a room of verification imports one above it, must be reported as BROKEN.
 """
 
 from __future__ import annotations
@@ -41,10 +42,14 @@ def test_a_lower_layer_importing_a_command_breaks_the_contract(tmp_path):
     victim = tmp_path / "fsf_opt" / "model" / "structure.py"
     victim.write_text(victim.read_text() + "\n\ndef _bad():\n"
                       "    from fsf_opt.commands import cli  # noqa: F401\n")
+    room = tmp_path / "verification" / "eigen" / "_eigen.py"  # a room importing one above it
+    room.write_text(room.read_text() + "\n\ndef _bad():\n"
+                    "    from verification.design import certify_design  # noqa: F401\n")
     res = _lint(tmp_path, tmp_path)
     assert res.returncode == 1, res.stdout + res.stderr
     assert "BROKEN" in res.stdout
     assert "fsf_opt.model.structure -> fsf_opt.commands.cli" in res.stdout
+    assert "verification.eigen._eigen -> verification.design" in res.stdout
 
 
 MAX_MODULE_LINES = 420
