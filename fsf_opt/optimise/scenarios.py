@@ -9,7 +9,7 @@ ideal and/or the realised loop of the gain ``G`` meet the damping floor ``zeta``
 
 with ``theta = (pi/2 + asin zeta) / m`` for the ideal loop of base order ``1/m``
 (Matignon's sector widened to the floor, the region of
-:func:`verification._robust_box.required_angle`) and ``theta = pi/2 + asin zeta`` for
+:func:`verification.box.required_angle`) and ``theta = pi/2 + asin zeta`` for
 the realised (LTI) loop.  The ``k`` smallest angles of each loop are constrained (the
 set is re-chosen at every evaluation, as in :mod:`fsf_opt.optimise.ideal_margin`), with
 exact derivatives of simple eigenvalues (Wilkinson)::
@@ -173,7 +173,7 @@ class ScenarioMean:
 
     def values(self, F: np.ndarray) -> list[float]:
         """``J_s(F)`` of every scenario in the sum (``inf`` where its loop is unstable)."""
-        from fsf_opt.realised.performance import _evaluate
+        from fsf_opt.realised.performance import evaluate_loop as _evaluate
 
         F = np.asarray(F, dtype=np.float64)
         kw = {} if self.rtol is None else {"rtol": self.rtol}
@@ -181,7 +181,7 @@ class ScenarioMean:
                 for lp in self.loops]
 
     def __call__(self, F: np.ndarray) -> tuple[float, np.ndarray]:
-        from fsf_opt.realised.performance import _evaluate
+        from fsf_opt.realised.performance import evaluate_loop as _evaluate
 
         F = np.asarray(F, dtype=np.float64)
         key = F.tobytes()
