@@ -11,8 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from fsf_opt._errors import SolverError
-from fsf_opt.realised.performance import deferred_gradient
-from fsf_opt.realised.performance import evaluate_loop as _evaluate
+from fsf_opt.realised.performance import deferred_gradient, evaluate_loop
 
 
 class NlpProblem:
@@ -45,7 +44,7 @@ class NlpProblem:
         self._pending: dict = {}  # evaluations awaiting their gradient
 
     def _eval(self, F, *, barrier, gradient=True):
-        return _evaluate(self.A, self.B, self.C, F, self.Q, self.R, self.X0, gradient=gradient,
+        return evaluate_loop(self.A, self.B, self.C, F, self.Q, self.R, self.X0, gradient=gradient,
                          rtol=self.rtol, decay=self.decay, barrier=barrier)
 
     def _gradient(self, ev, F) -> np.ndarray:

@@ -14,8 +14,7 @@ from fsf_opt._linalg import lyap_from_schur as _lyap
 from fsf_opt._linalg import real_schur as _schur
 from fsf_opt.optimise._nlp_problem import NlpProblem
 from fsf_opt.realised.lqr_cost import lqr_cost
-from fsf_opt.realised.performance import evaluate_loop as _evaluate
-from fsf_opt.realised.performance import spectral_radius_from_schur
+from fsf_opt.realised.performance import evaluate_loop, spectral_radius_from_schur
 
 _HOMOTOPY_IPOPT = {"tol": 1e-6, "acceptable_tol": 1e-4, "max_iter": 200}
 
@@ -70,7 +69,7 @@ def initial_gain(A, B, C, Q, R, X0, lqr, mask, F0, decay, rtol, stabilising, run
     costs = []
     for F, name in cands:
         if stabilising(F):
-            ev = _evaluate(A, B, C, F, Q, R, X0, gradient=False, rtol=rtol, decay=decay)
+            ev = evaluate_loop(A, B, C, F, Q, R, X0, gradient=False, rtol=rtol, decay=decay)
             if np.isfinite(ev.J):
                 costs.append((ev.J, name, F))
     if costs:

@@ -100,8 +100,7 @@ from fsf_opt.optimise._nlp_problem import NlpProblem
 from fsf_opt.optimise._nlp_runner import SUCCESS_STATUSES, IpoptRunner
 from fsf_opt.optimise._nlp_start import closed_loop_alpha, initial_gain
 from fsf_opt.realised.lqr_cost import LqrCost, lqr_cost
-from fsf_opt.realised.performance import STABILITY_RTOL
-from fsf_opt.realised.performance import evaluate_loop as _evaluate
+from fsf_opt.realised.performance import STABILITY_RTOL, evaluate_loop
 
 __all__ = ["SUCCESS_STATUSES", "OutputFeedbackResult", "design_output_feedback"]
 
@@ -314,12 +313,12 @@ def _final_result(problem: NlpProblem, F, status, runner, init, notes, wall, *, 
     passes the eigenvalue check with finite ``J``, and a satisfied constraint hook."""
     A, B, C, Q, R, X0 = problem.A, problem.B, problem.C, problem.Q, problem.R, problem.X0
     rtol = problem.rtol
-    ev = _evaluate(A, B, C, F, Q, R, X0, gradient=False, rtol=rtol, decay=min_decay)
+    ev = evaluate_loop(A, B, C, F, Q, R, X0, gradient=False, rtol=rtol, decay=min_decay)
     a = ev.alpha
     ok_status = status in SUCCESS_STATUSES
     ok_loop = ev.stable and np.isfinite(ev.J)
     ok_con = problem.feasible(problem.z_of(F))
-    J = ev.J if ok_loop else _evaluate(A, B, C, F, Q, R, X0, gradient=False, rtol=rtol).J
+    J = ev.J if ok_loop else evaluate_loop(A, B, C, F, Q, R, X0, gradient=False, rtol=rtol).J
     success = ok_status and ok_loop and ok_con
     ratio = J / J_lqr if J_lqr > 0 else np.inf
     head = f"IPOPT {status} after {runner.iterations} iterations from {init}"

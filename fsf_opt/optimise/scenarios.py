@@ -173,15 +173,15 @@ class ScenarioMean:
 
     def values(self, F: np.ndarray) -> list[float]:
         """``J_s(F)`` of every scenario in the sum (``inf`` where its loop is unstable)."""
-        from fsf_opt.realised.performance import evaluate_loop as _evaluate
+        from fsf_opt.realised.performance import evaluate_loop
 
         F = np.asarray(F, dtype=np.float64)
         kw = {} if self.rtol is None else {"rtol": self.rtol}
-        return [float(_evaluate(*lp[:3], F, *lp[3:], gradient=False, **kw).J)
+        return [float(evaluate_loop(*lp[:3], F, *lp[3:], gradient=False, **kw).J)
                 for lp in self.loops]
 
     def __call__(self, F: np.ndarray) -> tuple[float, np.ndarray]:
-        from fsf_opt.realised.performance import evaluate_loop as _evaluate
+        from fsf_opt.realised.performance import evaluate_loop
 
         F = np.asarray(F, dtype=np.float64)
         key = F.tobytes()
@@ -191,7 +191,7 @@ class ScenarioMean:
         total, grad = 0.0, np.zeros_like(F)
         kw = {} if self.rtol is None else {"rtol": self.rtol}
         for lp in self.loops:
-            ev = _evaluate(*lp[:3], F, *lp[3:], gradient=True, **kw)
+            ev = evaluate_loop(*lp[:3], F, *lp[3:], gradient=True, **kw)
             if not ev.stable or not np.isfinite(ev.J):
                 total, grad = np.inf, np.zeros_like(F)
                 break

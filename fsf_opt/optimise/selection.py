@@ -232,9 +232,9 @@ class GroupPenalty:
 
 def _scale_weights(loop: BalancedLoop, F: np.ndarray, J_ref: float) -> np.ndarray:
     """``W_ij = sqrt(2 m R_ii (C L C')_jj / J_ref)`` at the gain ``F`` (1/scale of nlp)."""
-    from fsf_opt.realised.performance import evaluate_loop as _evaluate
+    from fsf_opt.realised.performance import evaluate_loop
 
-    ev = _evaluate(loop.A, loop.B, loop.C, F, loop.Q, loop.R, loop.X0, gradient=True)
+    ev = evaluate_loop(loop.A, loop.B, loop.C, F, loop.Q, loop.R, loop.X0, gradient=True)
     if not ev.stable:  # pragma: no cover - callers pass a stabilising gain
         raise SolverError("internal error: selection start is not stabilising")
     m = loop.B.shape[1]
@@ -328,7 +328,7 @@ def _prune(drop, active, groups, loop, F, screen, orders, min_decay, cut):
     """Drop the groups ``drop`` (weakest first) if the gain on the rest still stabilises
     the screening loop (modes above ``cut`` rad/s truncated); otherwise keep the strongest
     of them and try again.  Returns ``(pruned DOFs, active, loop, F)``."""
-    from fsf_opt.realised.performance import evaluate_loop as _evaluate
+    from fsf_opt.realised.performance import evaluate_loop
 
     while drop:
         keep = [i for i in range(len(active)) if i not in drop]
@@ -336,7 +336,7 @@ def _prune(drop, active, groups, loop, F, screen, orders, min_decay, cut):
         new_active = [active[i] for i in keep]
         new_loop = balanced_loop(screen, group_channels(new_active, orders),
                                  max_frequency=cut)
-        ev = _evaluate(new_loop.A, new_loop.B, new_loop.C, F[:, cols], new_loop.Q,
+        ev = evaluate_loop(new_loop.A, new_loop.B, new_loop.C, F[:, cols], new_loop.Q,
                        new_loop.R, new_loop.X0, gradient=False, decay=min_decay)
         if ev.stable:
             return [active[i] for i in drop], new_active, new_loop, F[:, cols]

@@ -193,7 +193,7 @@ def realisation_variants(problem: Problem, own: Problem) -> list[tuple[str, Prob
     return out
 
 
-def _evaluate(name: str, problem: Problem, design) -> dict:
+def _variant_row(name: str, problem: Problem, design) -> dict:
     from fsf_opt.realised.evaluate import objective
 
     row = {"name": name, "band": list(problem.band), "sections": problem.sections,
@@ -284,7 +284,7 @@ def compare_realisations(problem: Problem, design, *, own: Problem | None = None
         return {"variants": [], "dependent": None, "breaks": [], "spread": None, "tol": tol,
                 "skipped": f"the largest variant's realised loop would have about {size} "
                            f"states (above {MAX_VARIANT_STATES})"}
-    rows = [_evaluate(name, p, design) for name, p in variants]
+    rows = [_variant_row(name, p, design) for name, p in variants]
     ref = rows[0]
     breaks = [b for b in (_breaks(ref, r, tol) for r in rows[1:]) if b]
     finite = [r["ratio"] for r in rows
