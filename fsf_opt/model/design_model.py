@@ -1,4 +1,4 @@
-"""The design model of a large FE model: its lowest modes, in sensor coordinates (issue 8).
+"""The design model of a large FE model: its lowest modes, in sensor coordinates.
 
 A problem file may ask for the designs to be optimised on a modal truncation::
 

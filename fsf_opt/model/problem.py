@@ -108,7 +108,7 @@ class Problem:
     calibration: Calibration | None = None
     source: str = ""
     path: str = ""
-    uncertainty: Any = None  # fsf_opt.model.uncertainty.Uncertainty ([uncertainty], issue 9)
+    uncertainty: Any = None  # fsf_opt.model.uncertainty.Uncertainty ([uncertainty])
     design_modes: int | None = None  # [design_model] modes (fsf_opt.model.design_model)
     loads: Any = None  # fsf_opt.model.loads.Loads ([disturbance] and [outputs]) or None
 

@@ -1,4 +1,4 @@
-"""An optional roll-off of the realised channels (issue 9: let the realisation help).
+"""An optional roll-off of the realised channels (the realisation helps the robust design).
 
 The Oustaloup filter of a channel ``D^h`` (:mod:`fsf_opt.realised.realisation`) flattens to
 a constant gain ``~ wh^h`` above its band, and an integer channel (``D^0``, ``D^1``) has no

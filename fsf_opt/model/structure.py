@@ -126,7 +126,7 @@ class Structure:
         """A copy with ``changes`` applied **without** re-validation: only for fields that
         are valid by construction (a new name; a damping matrix built symmetric and
         positive semidefinite from checked ones).  Saves the symmetry and Cholesky checks
-        of ``N x N`` matrices (seconds at thousands of DOFs, issue 8)."""
+        of ``N x N`` matrices (seconds at thousands of DOFs)."""
         new = object.__new__(Structure)
         new.__dict__.update(self.__dict__)
         for attr, val in changes.items():

@@ -1,4 +1,4 @@
-"""Truth models: the same structure modelled more finely (``[uncertainty] truth``, issue 9).
+"""Truth models: the same structure modelled more finely (``[uncertainty] truth``).
 
 A design is made on the problem's model; the *truth model* is a better model of the
 same structure on which its loops are certified too:

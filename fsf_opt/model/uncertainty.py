@@ -1,4 +1,4 @@
-"""The ``[uncertainty]`` section: parameter boxes with an affine FE model (issue 9).
+"""The ``[uncertainty]`` section: parameter boxes with an affine FE model.
 
 A problem file may declare relative boxes on named physical parameters, a range of
 inherent modal damping, a required damping floor and a truth model::

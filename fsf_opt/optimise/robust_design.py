@@ -1,4 +1,4 @@
-"""``--method nlp --robust``: the scenario / cutting-plane robust design (issue 9, item 4).
+"""``--method nlp --robust``: the scenario / cutting-plane robust design.
 
 The NLP minimises the **nominal** index ``J`` of the realised loop (or, with
 ``objective="mean"``, the mean of ``J`` over the box scenarios:

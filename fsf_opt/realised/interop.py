@@ -1,4 +1,4 @@
-"""Export realised loops and plants as python-control ``StateSpace`` objects (issue 5 item 5).
+"""Export realised loops and plants as python-control ``StateSpace`` objects.
 
 The realised loop of a design (:func:`fsf_opt.realised.evaluate.realised_loop`: the plant in
 modal coordinates plus the Oustaloup channel filters) closed by ``u = -G* y`` is an

@@ -3,7 +3,7 @@
 A realised loop mixes structural modes of ``1e-1 .. 1e5`` rad/s with Oustaloup filter
 poles spread over the whole band (``1e-3 .. 1e7`` rad/s and more), so ``A_cl`` has
 entries of very different sizes.  Solving ``A' P + P A + W = 0`` in those coordinates
-loses every digit of ``J`` (issue 8: ``J = -12620`` for a stable loop with true
+loses every digit of ``J`` (``J = -12620`` for a stable loop with true
 ``J = 1306``).  This module
 
 1. **balances** the matrix, ``A_b = D^-1 A D`` with ``D`` a diagonal of powers of two

@@ -22,7 +22,7 @@ using ``trace(dP X0) = -trace((A_cl' dP + dP A_cl) L)`` gives::
 equations share one real Schur form of ``A_cl`` (Bartels-Stewart [3]_): one
 ``O(n^3)`` decomposition, then two quasi-triangular Sylvester solves.
 
-Accuracy (issue 8).  Every solve runs on the balanced loop ``A_b = D^-1 A_cl D``
+Accuracy.  Every solve runs on the balanced loop ``A_b = D^-1 A_cl D``
 (``D`` powers of two, exact) from one real Schur form, and the public index is
 residual-corrected with a computed error bound ``J_error`` (:mod:`fsf_opt.realised.lyapunov`):
 ``J + trace(R_P Y)`` with the residual ``R_P`` formed in float64 or, when the bound

@@ -1,4 +1,4 @@
-"""Closed loops whose parameter dependence is ``M(q)^-1`` times affine (issue 9).
+"""Closed loops whose parameter dependence is ``M(q)^-1`` times affine.
 
 Both loops of a design have the structure
 

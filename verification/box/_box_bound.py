@@ -1,4 +1,4 @@
-r"""Rigorous eigenvalue inclusion for ``A(q)`` over a parameter box (issue 9).
+r"""Rigorous eigenvalue inclusion for ``A(q)`` over a parameter box.
 
 For an :class:`~verification.box._affine_loop.AffineLoop`
 ``A(q) = A_fix + P L M(q)^-1 F(q)`` and a box ``|q - c| <= w`` (entrywise), with the

@@ -1,4 +1,4 @@
-r"""Gershgorin counting for groups of disks isolated by one scaling (issue 9).
+r"""Gershgorin counting for groups of disks isolated by one scaling.
 
 :mod:`verification.box._robust_box` isolates single disks: under ``D = diag(t, .., 1 (at
 i), .., t)`` disk ``i`` shrinks to ``t r_i``.  Coincident or very close eigenvalues

@@ -1,4 +1,4 @@
-r"""Eigenvalue box proof completed by a frequency-domain test near the origin (issue 9).
+r"""Eigenvalue box proof completed by a frequency-domain test near the origin.
 
 On the realised loop the closed-loop eigenvalues near the parameter-free filter poles
 (``-0.18 .. -8`` rad/s) couple to the first bending mode, which moves by several rad/s

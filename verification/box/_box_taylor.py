@@ -1,4 +1,4 @@
-r"""Second-order eigenvalue inclusion for ``A(q)`` over a parameter box (issue 9).
+r"""Second-order eigenvalue inclusion for ``A(q)`` over a parameter box.
 
 :mod:`verification.box._box_bound` follows the eigenvalues of ``A(q) = A_fix + P L M(q)^-1
 F(q)`` to first order and bounds everything else by Gershgorin radii that are *first

@@ -1,4 +1,4 @@
-r"""Frequency-domain exclusion of eigenvalues from a ray segment over a box (issue 9).
+r"""Frequency-domain exclusion of eigenvalues from a ray segment over a box.
 
 For an :class:`~verification.box._affine_loop.AffineLoop` ``A(q) = A_fix + P L M(q)^-1
 F(q)`` the *pencil*

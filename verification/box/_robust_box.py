@@ -1,4 +1,4 @@
-r"""Robust stability over a parameter box, proved by branch and bound (issue 9).
+r"""Robust stability over a parameter box, proved by branch and bound.
 
 On each sub-box :func:`verification.box._box_bound.box_bound` gives, for every ``q`` in it,
 ``V^-1 A(q) V = Lambda + sum_k delta_k Phi_k + Z(q)`` with ``|Z| <= Zbar``.  Gershgorin's

@@ -1,4 +1,4 @@
-"""The worst parameter point of a box: local minimisation of the angular margin (issue 9).
+"""The worst parameter point of a box: local minimisation of the angular margin.
 
 The refutation half of the robust certificate.  The objective is the least
 ``|arg lambda|`` of ``A(q)`` (:class:`~verification.box._affine_loop.AffineLoop`) minus the

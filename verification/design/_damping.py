@@ -1,4 +1,4 @@
-"""Damping margins of a design's loops and the modes its feedback cannot touch (issue 9).
+"""Damping margins of a design's loops and the modes its feedback cannot touch.
 
 A stable loop is only as good as its least-damped physical pole.  This module gives
 

@@ -60,7 +60,7 @@ class DesignCertificate:
     findings: tuple[str, ...] = ()
     wall_s: float = 0.0
     meta: dict = field(default_factory=dict)
-    damping: dict | None = None  # verification.design._damping.damping_report (issue 9)
+    damping: dict | None = None  # verification.design._damping.damping_report
     robust_box: dict | None = None  # verification.robust._robust_cert.robust_certificate
 
     @property
@@ -331,7 +331,7 @@ def damping_floor(problem: Problem, min_damping: float | None) -> float:
 
 def _robust_box_part(problem, design, robust, loop, floor, cpu, samples, seed, say,
                      scheduler=None):
-    """``(robust_certificate dict, findings)`` or ``None`` (issue 9)."""
+    """``(robust_certificate dict, findings)`` or ``None``."""
     if robust is None:
         return None
     from fsf_opt.model.uncertainty import scaling_box

@@ -1,4 +1,4 @@
-"""The design's loops on the truth model at the nominal parameters (issue 9).
+"""The design's loops on the truth model at the nominal parameters.
 
 The robust certificate (:mod:`verification.robust._robust_cert`) tries to prove the truth
 model's loops over the whole box; at 40 beam elements that box proof is often

@@ -1,4 +1,4 @@
-"""A beam-like loop over its parameter box as a modal plant plus low-rank terms (issue 9).
+"""A beam-like loop over its parameter box as a modal plant plus low-rank terms.
 
 The frequency-domain box proof of :mod:`verification.lowrank._lowrank_proof` applies when the
 uncertain model has this structure (``q_E``, ``q_R`` the relative stiffness and mass

@@ -1,4 +1,4 @@
-"""Box proof in the frequency domain for beam-like loops (issue 9: the truth model).
+"""Box proof in the frequency domain for beam-like loops (the truth model).
 
 The eigenvalue box proof (:mod:`verification.box._robust_box`) bounds eigenvalue sets in a
 fixed nominal basis.  On a fine mesh (the 40-element ABE truth model) that fails: a

@@ -1,4 +1,4 @@
-"""The robust certificate of a design over a parameter box (issue 9, ``--robust``).
+"""The robust certificate of a design over a parameter box (``--robust``).
 
 For each loop (ideal, realised; and the same on the truth model) the verdict is
 
