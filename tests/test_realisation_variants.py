@@ -190,3 +190,14 @@ def test_problem_file_band_auto(tmp_path):
     path.write_text(head + '[realisation]\nband = "wide"\n')
     with pytest.raises(InputError, match="realisation.band"):
         load_problem(str(path))
+
+
+def test_a_loop_refused_with_a_negative_growth_is_not_called_unstable():
+    """The index's stability test refuses loops within its relative rounding margin of the
+    axis; only a positive largest real part is reported as UNSTABLE."""
+    from fsf_opt.realised.variants import describe_variant
+
+    refused = {"name": "wider band", "stable": False, "max_real_eig": -1.7e-6}
+    assert describe_variant(refused).startswith("NOT SHOWN STABLE (largest real part -1.7e-06")
+    growing = dict(refused, max_real_eig=0.03)
+    assert describe_variant(growing) == "UNSTABLE (growth 0.03 1/s)"

@@ -217,8 +217,7 @@ def _breaks(ref: dict, row: dict, tol: float) -> str | None:
     if "error" in row or "error" in ref or row["name"] == NO_ROLLOFF:
         return None
     if row["stable"] != ref["stable"]:
-        state = "stable" if row["stable"] else (
-            f"unstable, growth {row['max_real_eig']:.3g} 1/s")
+        state = "stable" if row["stable"] else _not_stable(row).lower()
         return f"{row['name']} ({_where(row)}): realised loop {state}"
     if not ref["stable"]:
         return None
@@ -309,12 +308,25 @@ def _rolloff_cost(ref: dict, rows: list[dict]) -> dict | None:
             "change": ref["ratio"] / row["ratio"] - 1.0 if ok else None}
 
 
+def _not_stable(row: dict) -> str:
+    """A loop the index's stability test refused: ``UNSTABLE (growth ...)`` only with a
+    positive largest real part; a negative one within the test's relative margin
+    (:data:`~fsf_opt.realised.performance.STABILITY_RTOL` and the eigenvalues' error radii)
+    is not called unstable, only not shown stable."""
+    growth = row["max_real_eig"]
+    if growth > 0:
+        return f"UNSTABLE (growth {growth:.3g} 1/s)"
+    return (f"NOT SHOWN STABLE (largest real part {growth:.3g} 1/s, within the rounding "
+            "margin of the stability test)")
+
+
 def describe_variant(row: dict) -> str:
-    """``J/J_lqr = 1.13 +- 1e-08``, ``UNSTABLE (growth ... 1/s)`` or ``not evaluated (...)``."""
+    """``J/J_lqr = 1.13 +- 1e-08``, ``UNSTABLE (growth ... 1/s)``, ``NOT SHOWN STABLE (...)``
+    or ``not evaluated (...)``."""
     if "error" in row:
         return f"not evaluated ({row['error']})"
     if not row["stable"]:
-        return f"UNSTABLE (growth {row['max_real_eig']:.3g} 1/s)"
+        return _not_stable(row)
     err = "" if row["ratio_error"] is None else f" +- {row['ratio_error']:.1e}"
     return f"J/J_lqr = {row['ratio']:.6g}{err}"
 
