@@ -186,3 +186,23 @@ def test_the_design_model_is_one_object_per_problem(tmp_path):
     model = design_model_of(p)
     assert model is design_model_of(p) and model.structure.n_dof < p.structure.n_dof
     assert design_model_of(load_problem(str(path))) is not model
+
+
+def test_a_finalizer_run_inside_the_registry_lock_does_not_hang():
+    """Any allocation inside :func:`context` may run a garbage collection, and with it the
+    finalizer of another problem's context, in the same thread and under the registry lock
+    (a CI run hung there on a plain lock).  The lock must let that thread in again."""
+    import threading
+
+    def inside_the_lock():
+        with ctx_mod._REGISTRY_LOCK:
+            doomed = load_problem("two_dof")
+            ctx_mod.context(doomed)
+            del doomed
+            gc.collect()                                  # its finalizer runs here
+            ctx_mod.context(load_problem("two_dof"))
+
+    worker = threading.Thread(target=inside_the_lock, daemon=True)
+    worker.start()
+    worker.join(timeout=60)
+    assert not worker.is_alive(), "the registry lock deadlocked against its own finalizer"

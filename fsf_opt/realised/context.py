@@ -213,7 +213,10 @@ def _keep_loop(ctx: DesignContext, key: tuple, loop: RealisedLoop) -> None:
 
 
 _REGISTRY: dict[int, DesignContext] = {}
-_REGISTRY_LOCK = threading.Lock()
+#: Re-entrant: a garbage collection inside :func:`context` (any allocation may run one)
+#: can call the finalizer :func:`_drop` of another problem in the same thread while the
+#: lock is held; with a plain lock that thread waited for itself (a hang seen in CI).
+_REGISTRY_LOCK = threading.RLock()
 
 
 def context(problem: Problem) -> DesignContext:
