@@ -164,3 +164,14 @@ def test_a_private_import_across_rooms_is_reported():
     assert _private_imports("verification.box._x", False, inside) == []
     assert _private_imports("verification.design._x", False, "from ..box._box_bound import U\n") \
         == ["verification.design._x:1 imports verification.box._box_bound.U"]
+
+
+def test_the_code_is_ruff_clean():
+    """``ruff check`` (the rules of ``[tool.ruff]`` in pyproject.toml) on every package and
+    the tests, so that the suite CI runs is also the lint."""
+    exe = shutil.which("ruff")
+    if exe is None:  # pragma: no cover - ruff is a test dependency
+        pytest.fail("ruff not found: install the test extras (pip install -e '.[test]')")
+    res = subprocess.run([exe, "check", "--no-cache", *PACKAGES, "tests", "scripts"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert res.returncode == 0, res.stdout + res.stderr
