@@ -76,6 +76,10 @@ def test_design_disturbance_index_and_loads(tmp_path, capsys):
     assert (rep / "loads.png").read_bytes()[:4] == b"\x89PNG"
     assert "| lqr | disturbance |" in (rep / "loads.md").read_text()
     assert row["ratio_J_d"] == pytest.approx(obj["ratio"], rel=1e-6)
+    # integer-order channels: the exact fractional loop is the realised loop
+    ideal = row["ideal_loop"]["ratios"]["outputs"]
+    for k, v in row["ratios"]["outputs"].items():
+        assert ideal[k]["rms"] == pytest.approx(v["rms"], rel=1e-6)
 
 
 @pytest.mark.parametrize(("S0", "match"), [("-0.5", "disturbance.S0"),

@@ -182,8 +182,23 @@ def compare_loads(problem, entries, record: tuple[np.ndarray, np.ndarray],
             "label": label, "design": path, "index": index_of(d.objective),
             "ratio_J": d.objective.get("ratio"), "J_d": J_d, "J_d_lqr": J_d_lqr,
             "ratio_J_d": J_d / J_d_lqr, "time_history": m, "ratios": _ratios(m, free),
-            "verdicts": verdicts, "stationary": st["ratio"]})
+            "verdicts": verdicts, "stationary": st["ratio"],
+            "ideal_loop": _ideal_loop(problem, d, record, free)})
     return report, runs
+
+
+def _ideal_loop(problem, design, record: tuple[np.ndarray, np.ndarray], free: dict) -> dict:
+    """The exact fractional loop's time-history metrics and ratios under the record, or
+    ``{"skipped": reason}`` where the forced ideal simulator does not apply (a large or
+    non-diagonalisable loop, a non-uniform record)."""
+    from fsf_opt._errors import SolverError
+    from fsf_opt.realised.ground_motion import simulate_record_ideal
+
+    try:
+        m = _metrics(simulate_record_ideal(problem, design, *record))
+    except SolverError as exc:
+        return {"skipped": str(exc)}
+    return {"time_history": m, "ratios": _ratios(m, free)}
 
 
 def _record_text(source: dict) -> str:
@@ -202,8 +217,8 @@ def format_table(report: dict) -> list[str]:
     rows = [f"Problem `{report['problem']}`; record: {_record_text(report['record'])}.", "",
             "| method | designed for | J_d/J_d,lqr | peak drift/disp ratio | RMS drift/disp ratio "
             "| peak acc ratio | RMS acc ratio | stationary RMS drift/disp ratio | peak force "
-            "| ideal | realised |",
-            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
+            "| ideal loop: peak / RMS drift/disp ratio | ideal | realised |",
+            "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |"]
 
     def worst(group: dict, m: str) -> str:
         vals = [v[m] for v in group.values()]
@@ -216,11 +231,21 @@ def format_table(report: dict) -> list[str]:
         rows.append(f"| {d['label']} | {d['index']} | {d['ratio_J_d']:.4g} | "
                     f"{worst(r['outputs'], 'peak')} | {worst(r['outputs'], 'rms')} | "
                     f"{worst(r['acceleration'], 'peak')} | {worst(r['acceleration'], 'rms')} | "
-                    f"{max(st.values()):.3f} | {peak_f:.4g} | "
+                    f"{max(st.values()):.3f} | {peak_f:.4g} | {_ideal_cell(d, worst)} | "
                     f"{d['verdicts'].get('ideal', 'n/a')} | "
                     f"{d['verdicts'].get('realised', 'n/a')} |")
     rows += ["", "J_d/J_d,lqr: the stationary index under the load over its full-information "
              "H2 bound. Ratios are controlled / uncontrolled, the largest over the outputs of "
              "[outputs] (drifts and displacements) and over its absolute accelerations; peak "
-             "force: the largest actuator force of the record."]
+             "force: the largest actuator force of the record. Ideal loop: the same ratios "
+             "for the exact fractional loop on the full model (n/a where it is not "
+             "simulated: more than 800 states or a non-uniform record)."]
     return rows
+
+
+def _ideal_cell(entry: dict, worst) -> str:
+    ideal = entry.get("ideal_loop") or {}
+    if "ratios" not in ideal:
+        return "n/a"
+    r = ideal["ratios"]["outputs"]
+    return f"{worst(r, 'peak')} / {worst(r, 'rms')}"

@@ -26,7 +26,8 @@ import numpy as np
 from fsf_opt._errors import InputError
 from fsf_opt.model.loads import Disturbance, shaping_filter
 
-__all__ = ["load_psd", "read_record", "simulate_record", "synthetic_record"]
+__all__ = ["IDEAL_MAX_STATES", "load_psd", "read_record", "simulate_record",
+           "simulate_record_ideal", "synthetic_record"]
 
 
 def load_psd(d: Disturbance, omega: np.ndarray) -> np.ndarray:
@@ -172,4 +173,53 @@ def simulate_record(problem, design, t: np.ndarray, a: np.ndarray) -> dict:
            "acceleration": {}}
     if len(rows) == 3:
         out["acceleration"] = dict(zip(maps["acc_names"], y[ny + nu:], strict=True))
+    return out
+
+
+IDEAL_MAX_STATES = 800
+"""Largest expanded ideal loop (states) :func:`simulate_record_ideal` diagonalises."""
+
+
+def simulate_record_ideal(problem, design, t: np.ndarray, a: np.ndarray) -> dict:
+    """Response of ``design``'s exact fractional (ideal) loop on the full model to the load
+    record ``(t, a)`` from rest, the record linear between samples
+    (:func:`fsf_opt.fractional.forced.simulate_ideal_forced`); same layout as
+    :func:`simulate_record`.
+
+    Raises
+    ------
+    SolverError
+        The expanded loop has more than :data:`IDEAL_MAX_STATES` states or is not
+        diagonalisable within the condition limit; the record is not a uniform grid
+        from 0 (as :class:`SolverError`, so a caller can report the loop as not
+        simulated).
+    """
+    from fsf_opt._errors import SolverError
+    from fsf_opt.fractional.expanded import expand
+    from fsf_opt.fractional.forced import simulate_ideal_forced
+
+    s, loads = problem.structure, problem.loads
+    fs = expand(s, problem.n, extra_orders=[c.order for c in design.channels])
+    if fs.size > IDEAL_MAX_STATES:
+        raise SolverError(f"the ideal loop has {fs.size} states (more than "
+                          f"{IDEAL_MAX_STATES}); not simulated")
+    G = np.asarray(design.gain)
+    A = fs.closed(G, design.channels)
+    N = fs.N
+    b = np.zeros(fs.size)
+    b[:N] = np.linalg.solve(s.M, loads.disturbance.E.sum(axis=1))
+    try:
+        state = simulate_ideal_forced(A, fs.g, b, t, a)
+    except InputError as exc:
+        raise SolverError(str(exc)) from None
+    w = state.z[:, fs.block(0) * N:(fs.block(0) + 1) * N]
+    u = -(state.z @ fs.output_matrix(design.channels).T) @ G.T
+    out = {"t": t, "outputs": dict(zip(loads.outputs.names, (w @ loads.outputs.Cw.T).T,
+                                       strict=True)),
+           "force": dict(zip(s.actuator_labels, u.T, strict=True)), "acceleration": {}}
+    if loads.disturbance.kind == "ground" and loads.outputs.acceleration:
+        # D^g z_0 = w'' = (A z + b a)_top and b_top a = -r a_g: absolute = (A z)_top
+        idx = [s.dof_index(lab) for lab in loads.outputs.acceleration]
+        acc = state.z @ A[idx].T
+        out["acceleration"] = dict(zip(loads.outputs.acceleration, acc.T, strict=True))
     return out
