@@ -144,12 +144,71 @@ def test_bad_force_pattern_shape():
         problem_from_dict(data)
 
 
-def test_index_disturbance_refuses_a_design_model():
+def _storeys(**extra) -> dict:
+    """Five storeys, ground motion, drifts at the bottom and the top, two sensor DOFs."""
+    return {"structure": {"kind": "chain", "count": 5, "masses": 100.0, "springs": [1e5] * 5,
+                          "actuators": ["m1", "m2"]},
+            "weights": {"R": 1e-4, "damping_ratio": 0.02, "X0": "modal"},
+            "sensors": {"candidates": ["m1", "m2"]},
+            "realisation": {"band": [0.5, 1000.0], "sections": 8},
+            "disturbance": {"kind": "ground", "spectrum": "kanai_tajimi", "S0": 0.01,
+                            "omega_g": 15.6, "zeta_g": 0.6},
+            "outputs": {"drift": [{"upper": "m1", "weight": 1e4},
+                                  {"upper": "m5", "lower": "m4", "weight": 1e4}],
+                        "acceleration": ["m5"], "force": {"m1": 1e-4, "m2": 1e-4}}, **extra}
+
+
+_FRAC = Design(problem="b", method="nlp", channels=(Channel("m1", "1/2"), Channel("m1", 1),
+                                                    Channel("m2", 1)),
+               gain=np.array([[300.0, 200.0, 0.0], [0.0, 0.0, 200.0]]))
+
+
+@pytest.mark.parametrize("spectrum", ["kanai_tajimi", "white"])
+def test_design_model_of_every_mode_carries_the_load_exactly(spectrum):
+    """A [design_model] keeping every mode projects the load V' E: the same J_d and
+    J_lqr as the full model (Kanai-Tajimi and white ground motion)."""
     import dataclasses
 
-    p = dataclasses.replace(problem_from_dict(_building()), design_modes=1)
-    with pytest.raises(InputError, match="design_model"):
-        with_index(p, "disturbance")
+    from fsf_opt.model.design_model import design_model
+
+    data = _storeys()
+    if spectrum == "white":
+        data["disturbance"] = {"kind": "ground", "spectrum": "white", "S0": 0.01}
+    full = with_index(problem_from_dict(data), "disturbance")
+    model = design_model(dataclasses.replace(full, design_modes=5))
+    assert model.structure.dof_labels[:2] == ("m1", "m2")
+    assert objective(model, _FRAC)["J"] == pytest.approx(objective(full, _FRAC)["J"],
+                                                         rel=1e-9)
+    assert lqr_bound(model) == pytest.approx(lqr_bound(full), rel=1e-9)
+
+
+def test_design_model_truncation_gap_is_small():
+    """Four of five modes (the file's largest truncation): J_d within 0.2 % of the full
+    model's, J_lqr within 0.1 % (the dropped top mode carries little drift)."""
+    from fsf_opt.model.design_model import design_model
+
+    full = with_index(problem_from_dict(_storeys()), "disturbance")
+    model = design_model(with_index(problem_from_dict(_storeys(design_model={"modes": 4})),
+                                    "disturbance"))
+    assert model.structure.n_dof == 4 and model.loads.outputs.acceleration == ()
+    gap = objective(model, _FRAC)["J"] / objective(full, _FRAC)["J"] - 1
+    assert 0 < abs(gap) < 2e-3
+    assert lqr_bound(model) == pytest.approx(lqr_bound(full), rel=1e-3)
+
+
+def test_lqr_store_key_includes_the_load():
+    from fsf_opt.realised.lqr_store import problem_key
+
+    keys = set()
+    for S0, wg in ((0.01, 15.6), (0.02, 15.6), (0.01, 12.0)):
+        data = _storeys()
+        data["disturbance"].update(S0=S0, omega_g=wg)
+        keys.add(problem_key(with_index(problem_from_dict(data), "disturbance")))
+    data["disturbance"]["spectrum"] = "white"
+    del data["disturbance"]["omega_g"], data["disturbance"]["zeta_g"]
+    keys.add(problem_key(with_index(problem_from_dict(data), "disturbance")))
+    keys.add(problem_key(problem_from_dict(data)))
+    assert len(keys) == 5
 
 
 def test_index_disturbance_needs_the_sections():

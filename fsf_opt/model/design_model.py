@@ -17,8 +17,9 @@ where ``q`` are the modal coordinates, ``Z`` an orthonormal basis of the null sp
 The first ``p`` entries of ``z`` are exactly the sensor displacements ``S w`` of the
 truncated motion, so every channel of a design on the model is a channel of the full
 model.  The model is ``V' M V``, ``V' C V``, ``V' K V``, ``V' D`` with the weight
-``Q_r = blkdiag(V, V)' Q blkdiag(V, V)``; its modes are exactly the retained ones (same
-frequencies and, for modal damping, damping ratios).
+``Q_r = blkdiag(V, V)' Q blkdiag(V, V)`` (and a load ``V' E``, outputs ``Cw V``); its
+modes are exactly the retained ones (same frequencies and, for modal damping, damping
+ratios).
 
 This is the thesis's truncation, with the check it lacked: a design made on the model is
 evaluated (``J`` with its error bound, ``J_lqr``) and certified on the **full** model, and
@@ -104,4 +105,21 @@ def design_model(problem: Problem) -> Problem:
                           name=f"{s.name} ({r} lowest modes)")
     Q = Vb.T @ problem.Q @ Vb
     return replace(problem, structure=structure, Q=0.5 * (Q + Q.T), design_modes=None,
+                   loads=_project_loads(problem.loads, V, Vb),
                    name=f"{problem.name} (design model: {r} modes)")
+
+
+def _project_loads(loads, V: np.ndarray, Vb: np.ndarray):
+    """The ``[disturbance]`` and ``[outputs]`` of the truncation ``w = V z``: the load
+    ``V' E`` (as the actuator map ``V' D``; ground motion ``-V' M r``), the outputs
+    ``Cw V`` and the stored initial weight ``Vb' Q Vb``.  Absolute accelerations are
+    reported on the full model only (their DOFs are not coordinates of the model)."""
+    if loads is None:
+        return None
+    initial = loads.initial
+    if initial is not None:
+        Q0 = Vb.T @ initial[0] @ Vb
+        initial = (0.5 * (Q0 + Q0.T), *initial[1:])
+    return replace(loads, disturbance=replace(loads.disturbance, E=V.T @ loads.disturbance.E),
+                   outputs=replace(loads.outputs, Cw=loads.outputs.Cw @ V, acceleration=()),
+                   initial=initial)

@@ -327,10 +327,6 @@ def with_index(problem, index: str):
     if loads is None:
         raise InputError(f"`--index disturbance` needs [disturbance] and [outputs] sections in "
                          f"the problem file of {problem.name!r}")
-    if getattr(problem, "design_modes", None) is not None:
-        raise InputError(f"`--index disturbance` is not available with a [design_model] "
-                         f"truncation ({problem.name!r}): remove the section to design on "
-                         "the full model")
     N = problem.structure.n_dof
     out = loads.outputs
     Q = np.zeros((2 * N, 2 * N))

@@ -75,9 +75,8 @@ def lqr_plant(problem: Problem):
     plant = realised_plant(problem)
     Q, X0 = plant.weight(problem.Q), plant.covariance(initial_covariance(problem))
     key = None
-    # modal states; a disturbance index is not stored (the store's key omits the load)
-    if (2 * problem.structure.n_dof >= lqr_store.STORE_STATES
-            and problem.X0_spec != "disturbance"):
+    # modal states (a disturbance index: the key includes the load)
+    if 2 * problem.structure.n_dof >= lqr_store.STORE_STATES:
         key = lqr_store.problem_key(problem)
         cost = lqr_store.lookup(key, plant.A, plant.B, Q, problem.R, X0)
         if cost is not None:

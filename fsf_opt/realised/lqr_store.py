@@ -91,7 +91,9 @@ def store_key(*arrays: np.ndarray) -> str:
 def problem_key(problem) -> str:
     """:func:`store_key` of what a problem's ``J_lqr`` depends on: the structure's ``M``,
     ``K``, ``C``, ``D`` (and ``K_V``, with ``b`` and the realisation's band and sections,
-    which shape a viscoelastic plant), the weights ``Q``, ``R`` and the ``X0`` spec.
+    which shape a viscoelastic plant), the weights ``Q``, ``R`` and the ``X0`` spec, and
+    for the disturbance index the load (kind, spectrum, ``S0``, its parameters, ``E``),
+    which sets the covariance and the shaping filter's states.
 
     These are the model as read (not the plant's derived matrices, whose last bits depend
     on the BLAS thread count); a ``damping_ratio`` enters through ``C``, which the CLI and
@@ -102,6 +104,11 @@ def problem_key(problem) -> str:
     if s.is_viscoelastic:
         arrays.append(s.K_V)
         spec += [str(s.b), repr(tuple(problem.band)), str(problem.sections)]
+    loads = getattr(problem, "loads", None)
+    if problem.X0_spec == "disturbance" and loads is not None:   # the load is X0 and A
+        d = loads.disturbance
+        spec += [d.kind, d.spectrum, repr(d.S0), repr(tuple(d.params))]
+        arrays.append(np.atleast_2d(d.E))
     return store_key(np.frombuffer("|".join(spec).encode(), dtype=np.uint8), *arrays)
 
 
