@@ -5,12 +5,13 @@
     kind = "ground"                 # M w'' + C w' + K w = D u - M r a_g
     influence = ["m*"]              # r: labels (weight 1) or {label = value}; default all ones
     # kind = "force"; pattern = {m5 = 1.0} (one input) or an N x k matrix (k inputs)
-    spectrum = "kanai_tajimi"       # "white", "kanai_tajimi" or "clough_penzien"
+    spectrum = "kanai_tajimi"       # "white", "kanai_tajimi", "clough_penzien", "davenport"
     S0 = 0.01                       # two-sided PSD of the white noise w
     omega_g = 15.6                  # rad/s   (Kanai-Tajimi ground filter)
     zeta_g = 0.6
     omega_f = 1.6                   # rad/s   (Clough-Penzien high-pass, clough_penzien only)
     zeta_f = 0.6
+    # spectrum = "davenport"; U = 30.0 (m/s), L = 1200.0 (m): a wind force, kind = "force"
 
 Convention: ``w`` is white noise with the **two-sided** power spectral density ``S0``
 over ``-inf < omega < inf``, so ``E[w(t) w(s)] = 2 pi S0 delta(t - s)``.  For a white
@@ -48,9 +49,11 @@ __all__ = ["Disturbance", "Loads", "Outputs", "disturbance_covariance", "index_o
            "initial_view", "parse_loads", "shaping_filter", "with_index"]
 
 SPECTRA = {"white": (), "kanai_tajimi": ("omega_g", "zeta_g"),
-           "clough_penzien": ("omega_g", "zeta_g", "omega_f", "zeta_f")}
-_DIST_KEYS = {"kind", "influence", "pattern", "spectrum", "S0", "omega_g", "zeta_g",
-              "omega_f", "zeta_f"}
+           "clough_penzien": ("omega_g", "zeta_g", "omega_f", "zeta_f"),
+           "davenport": ("U", "L")}
+_GROUND_SPECTRA = ("kanai_tajimi", "clough_penzien")
+_PARAMS = {"omega_g", "zeta_g", "omega_f", "zeta_f", "U", "L"}
+_DIST_KEYS = {"kind", "influence", "pattern", "spectrum", "S0", *_PARAMS}
 _OUT_KEYS = {"displacement", "drift", "acceleration", "force"}
 
 
@@ -157,13 +160,16 @@ def _disturbance(sec: dict, structure) -> Disturbance:
     if spectrum not in SPECTRA:
         raise ProblemFileError(f"`disturbance.spectrum` must be one of {', '.join(SPECTRA)}; "
                                f"got {spectrum!r}")
-    if spectrum != "white" and kind != "ground":
+    if spectrum in _GROUND_SPECTRA and kind != "ground":
         raise InputError(f"`disturbance.spectrum` = {spectrum!r} is a ground-motion spectrum: "
                          "use kind = \"ground\" or spectrum = \"white\"")
+    if spectrum == "davenport" and (kind != "force" or E.shape[1] != 1):
+        raise InputError("`disturbance.spectrum` = \"davenport\" is a wind force: use kind = "
+                         "\"force\" with one pattern column ({label = weight})")
     if "S0" not in sec:
         raise ProblemFileError("[disturbance] needs `S0` (two-sided PSD of the white noise)")
     S0 = _number(sec["S0"], "disturbance.S0")
-    unused = {"omega_g", "zeta_g", "omega_f", "zeta_f"} & set(sec) - set(SPECTRA[spectrum])
+    unused = _PARAMS & set(sec) - set(SPECTRA[spectrum])
     if unused:
         raise ProblemFileError(f"[disturbance] spectrum = {spectrum!r} takes no "
                                f"{', '.join(sorted(unused))}")
@@ -283,10 +289,14 @@ def shaping_filter(d: Disturbance) -> tuple[np.ndarray, np.ndarray, np.ndarray] 
     Kanai-Tajimi on ``xs = [x1, x1']``: ``x1'' = -2 zg wg x1' - wg^2 x1 - w`` and
     ``a_g = x1'' + w = -(wg^2 x1 + 2 zg wg x1')``.  Clough-Penzien appends
     ``x2'' = -2 zf wf x2' - wf^2 x2 + a_kt`` with output ``x2'' = a_kt - wf^2 x2 -
-    2 zf wf x2'``.
+    2 zf wf x2'``.  Davenport: the rational fit of :mod:`fsf_opt.model.wind`.
     """
     if d.spectrum == "white":
         return None
+    if d.spectrum == "davenport":
+        from fsf_opt.model.wind import davenport_filter
+
+        return davenport_filter(d.param("U"), d.param("L"))
     wg, zg = d.param("omega_g"), d.param("zeta_g")
     As = np.array([[0.0, 1.0], [-wg**2, -2 * zg * wg]])
     Bs = np.array([[0.0], [-1.0]])
