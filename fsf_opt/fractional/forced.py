@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 import scipy.linalg as sla
+from scipy.fft import fft, ifft, next_fast_len
 
 from fsf_opt._errors import InputError, SolverError
 from fsf_opt._validate import as_matrix, check_square
@@ -35,8 +36,8 @@ from fsf_opt.fractional.simulate import CONDITION_LIMIT, _mittag_leffler, _order
 
 __all__ = ["MAX_FORCED_WORK", "simulate_ideal_forced"]
 
-MAX_FORCED_WORK = 20_000_000
-"""Largest ``states * samples`` the forced response evaluates (memory ~50 bytes each)."""
+MAX_FORCED_WORK = 5_000_000
+"""Largest ``states * samples`` the forced response evaluates (memory ~100 bytes each)."""
 
 
 def simulate_ideal_forced(A: object, order: object, b: object, t: object, a: object, *,
@@ -100,8 +101,6 @@ def simulate_ideal_forced(A: object, order: object, b: object, t: object, a: obj
     R = np.vstack([zero, _mittag_leffler(x, q, q + 2.0) * tau[1:, None] ** (q + 1.0)])
     Rm = np.vstack([np.zeros((1, n)), R])               # R_(-1) = 0, R_0 .. R_nt
     W = (Rm[2:] - 2.0 * Rm[1:-1] + Rm[:-2]) / h         # W_0 .. W_(nt-1)
-    from scipy.fft import fft, ifft, next_fast_len
-
     L = next_fast_len(2 * t.size)
     rest = a.copy()
     rest[0] = 0.0                                       # a_0 enters as the half hat below
