@@ -287,9 +287,8 @@ def solve_plant_lqr(problem: Problem, plant: Plant, Q: np.ndarray, X0: np.ndarra
     from fsf_opt.realised import lqr_store
 
     key = None
-    # modal states; a disturbance index is not stored (the store's key omits the load)
-    if (2 * problem.structure.n_dof >= lqr_store.STORE_STATES
-            and problem.X0_spec != "disturbance"):
+    # modal states (a disturbance index: the store's key includes the load)
+    if 2 * problem.structure.n_dof >= lqr_store.STORE_STATES:
         key = lqr_store.problem_key(problem)
         cost = lqr_store.lookup(key, plant.A, plant.B, Q, problem.R, X0)
         if cost is not None:
