@@ -29,8 +29,9 @@ from typing import Any
 
 import numpy as np
 
-from fsf_opt._errors import InputError
+from fsf_opt._errors import InputError, ProblemFileError
 from fsf_opt._json_input import os_reason as _os_reason
+from fsf_opt._json_input import read_json_file
 
 #: Longest file or directory name accepted in an output path (POSIX ``NAME_MAX``).
 NAME_MAX = 255
@@ -226,11 +227,11 @@ def _listed_plots(manifest: Path) -> list[str]:
     """The ``responses_png`` names an earlier ``bench.json`` lists (plain names only;
     nothing when it is missing, too large or unreadable)."""
     try:
-        if not _regular_file(manifest) or manifest.stat().st_size > MAX_MANIFEST_BYTES:
+        if not _regular_file(manifest):
             return []
-        rows = json.loads(manifest.read_bytes().decode("utf-8"))["rows"]
+        rows = read_json_file(manifest, "earlier bench.json", MAX_MANIFEST_BYTES)["rows"]
         names = [r.get("responses_png") for r in rows if isinstance(r, dict)]
-    except (OSError, ValueError, RecursionError, UnicodeError, KeyError, TypeError):
+    except (ProblemFileError, KeyError, TypeError):
         return []
     return [n for n in names if isinstance(n, str) and n == os.path.basename(n)
             and n not in ("", ".", "..")]

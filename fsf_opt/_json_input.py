@@ -60,10 +60,19 @@ def json_depth(text: str) -> int:
     return deepest
 
 
-def _read_limited(path: Path, what: str) -> bytes:
+def read_bounded(path: str | os.PathLike, what: str, limit: int | None = None) -> bytes:
     """The bytes of the regular file ``path``: opened without blocking (a FIFO opened for
-    reading would wait for a writer), checked on the open descriptor, read up to
-    :data:`MAX_JSON_BYTES`."""
+    reading would wait for a writer), checked on the open descriptor, read up to ``limit``
+    bytes (default :data:`MAX_JSON_BYTES`).
+
+    Raises
+    ------
+    ProblemFileError
+        One line naming the file and ``what`` it is: missing, unreadable, a directory,
+        not a regular file, or larger than ``limit``.
+    """
+    limit = MAX_JSON_BYTES if limit is None else limit
+    path = Path(path)
     name = f"{path}: the {what}"
     try:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_NOCTTY | os.O_CLOEXEC)
@@ -81,21 +90,21 @@ def _read_limited(path: Path, what: str) -> bytes:
     except BaseException:
         os.close(fd)
         raise
-    limit = f"{name} has more than {MAX_JSON_BYTES} bytes ({MAX_JSON_BYTES >> 20} MiB), " \
-            "the largest JSON file read"
+    too_large = f"{name} has more than {limit} bytes, the most read for it"
     with os.fdopen(fd, "rb") as fh:
-        if info.st_size > MAX_JSON_BYTES:
-            raise ProblemFileError(limit)
+        if info.st_size > limit:
+            raise ProblemFileError(too_large)
         try:
-            data = fh.read(MAX_JSON_BYTES + 1)
+            data = fh.read(limit + 1)
         except OSError as exc:
             raise ProblemFileError(f"{name} cannot be read: {os_reason(exc)}") from None
-    if len(data) > MAX_JSON_BYTES:
-        raise ProblemFileError(limit)
+    if len(data) > limit:
+        raise ProblemFileError(too_large)
     return data
 
 
-def read_json_file(path: str | os.PathLike, what: str = "JSON file") -> Any:
+def read_json_file(path: str | os.PathLike, what: str = "JSON file",
+                   limit: int | None = None) -> Any:
     """Parse a JSON input file within the limits of the module docstring.
 
     Parameters
@@ -104,6 +113,8 @@ def read_json_file(path: str | os.PathLike, what: str = "JSON file") -> Any:
         The file.
     what
         How messages name it (``"design file"``).
+    limit
+        Most bytes read (default :data:`MAX_JSON_BYTES`).
 
     Returns
     -------
@@ -118,7 +129,7 @@ def read_json_file(path: str | os.PathLike, what: str = "JSON file") -> Any:
         not UTF-8, malformed JSON or nested deeper than :data:`MAX_JSON_DEPTH`.
     """
     p = Path(path)
-    raw = _read_limited(p, what)
+    raw = read_bounded(p, what, limit)
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:

@@ -46,11 +46,13 @@ import io
 import json
 import math
 import os
-import stat
 import sys
 from pathlib import Path
 
 import numpy as np
+
+from fsf_opt._errors import ProblemFileError
+from fsf_opt._json_input import read_bounded
 
 __all__ = ["STORE_STATES", "check", "lookup", "problem_key", "remember", "store_dir",
            "store_key"]
@@ -129,20 +131,12 @@ class _Rejected(Exception):
 
 
 def _read_bounded(path: Path, limit: int) -> bytes:
-    """The bytes of a regular file of at most ``limit`` bytes (else :class:`_Rejected`)."""
+    """The bytes of a regular file of at most ``limit`` bytes
+    (:func:`fsf_opt._json_input.read_bounded`; anything else is :class:`_Rejected`)."""
     try:
-        with open(path, "rb", opener=lambda p, f: os.open(p, f | os.O_NONBLOCK)) as fh:
-            st = os.fstat(fh.fileno())
-            if not stat.S_ISREG(st.st_mode):
-                raise _Rejected("not a regular file")
-            if st.st_size > limit:
-                raise _Rejected(f"{st.st_size} bytes, more than {limit}")
-            data = fh.read(limit + 1)
-    except OSError as exc:
-        raise _Rejected(exc.strerror or str(exc)) from None
-    if len(data) > limit:
-        raise _Rejected(f"more than {limit} bytes")
-    return data
+        return read_bounded(path, "store entry", limit)
+    except ProblemFileError as exc:
+        raise _Rejected(str(exc)) from None
 
 
 def _strict_float(data: dict, name: str) -> float:
