@@ -30,9 +30,8 @@ import scipy.linalg as sla
 from scipy.fft import fft, ifft, next_fast_len
 
 from fsf_opt._errors import InputError, SolverError
-from fsf_opt._validate import as_matrix, check_square
 from fsf_opt.fractional.responses import TimeResponse, check_times, check_vector, time_grid
-from fsf_opt.fractional.simulate import CONDITION_LIMIT, _mittag_leffler, _order
+from fsf_opt.fractional.simulate import CONDITION_LIMIT, _mittag_leffler, _order, _state_matrix
 
 __all__ = ["MAX_FORCED_WORK", "simulate_ideal_forced"]
 
@@ -72,10 +71,7 @@ def simulate_ideal_forced(A: object, order: object, b: object, t: object, a: obj
         ``cond(V) > cond_limit`` (defective or ill-conditioned ``A``), too much work,
         or an overflowing Mittag-Leffler function.
     """
-    A = as_matrix(A, "A")
-    n = check_square(A, "A")
-    if n == 0:
-        raise InputError("`A` must have at least one state; got shape (0, 0)")
+    A, n = _state_matrix(A)
     q, _ = _order(order)
     b = check_vector(b, n, "b")
     t = check_times(t)

@@ -56,6 +56,15 @@ _MAX_WORK = 10_000_000  # reduction: internal steps * state size (peak memory ~5
 _MAX_DEN = 48         # largest denominator of an order the reduction accepts
 
 
+def _state_matrix(A: object) -> tuple[np.ndarray, int]:
+    """``A`` as a finite square float matrix of at least one state, and its size."""
+    A = as_matrix(A, "A")
+    n = check_square(A, "A")
+    if n == 0:
+        raise InputError("`A` must have at least one state; got shape (0, 0)")
+    return A, n
+
+
 def _order(order: object) -> tuple[float, Fraction | None]:
     """``(q, exact)``: the order as a float and as a fraction (``None`` if not rational)."""
     if isinstance(order, bool):
@@ -219,10 +228,7 @@ def simulate_ideal(A: object, order: object, z0: object, t: object, *, method: s
         The eigen method is asked for a defective ``A``; the reduction is asked for an
         irrational order or needs too many steps; the response overflows.
     """
-    A = as_matrix(A, "A")
-    n = check_square(A, "A")
-    if n == 0:
-        raise InputError("`A` must have at least one state; got shape (0, 0)")
+    A, n = _state_matrix(A)
     q, frac = _order(order)
     z0 = check_vector(z0, n, "z0")
     t = check_times(t)

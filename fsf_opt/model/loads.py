@@ -44,6 +44,7 @@ from typing import Any
 import numpy as np
 
 from fsf_opt._errors import InputError, ProblemFileError
+from fsf_opt.model.problem_sections import check_fields
 
 __all__ = ["Disturbance", "Loads", "Outputs", "disturbance_covariance", "index_of",
            "initial_view", "parse_loads", "shaping_filter", "with_index"]
@@ -133,10 +134,7 @@ def _vector(spec: Any, labels: tuple[str, ...], name: str) -> np.ndarray:
 
 
 def _disturbance(sec: dict, structure) -> Disturbance:
-    extra = set(sec) - _DIST_KEYS
-    if extra:
-        raise ProblemFileError(f"unknown field(s) in [disturbance]: {', '.join(sorted(extra))}"
-                               f"; known: {', '.join(sorted(_DIST_KEYS))}")
+    check_fields(sec, _DIST_KEYS, "disturbance")
     labels, N = structure.dof_labels, structure.n_dof
     kind = sec.get("kind", "ground")
     if kind == "ground":
@@ -198,10 +196,7 @@ def _pattern(spec: Any, labels: tuple[str, ...]) -> np.ndarray:
 
 
 def _outputs(sec: dict, structure) -> Outputs:
-    extra = set(sec) - _OUT_KEYS
-    if extra:
-        raise ProblemFileError(f"unknown field(s) in [outputs]: {', '.join(sorted(extra))}; "
-                               f"known: {', '.join(sorted(_OUT_KEYS))}")
+    check_fields(sec, _OUT_KEYS, "outputs")
     labels, N = structure.dof_labels, structure.n_dof
     names, rows, q = [], [], []
     disp = sec.get("displacement", {})

@@ -37,16 +37,22 @@ _SECTION_KEYS = {
 }
 
 
+def check_fields(sec: dict, known: set[str] | frozenset[str], name: str) -> None:
+    """Refuse the fields of section ``[name]`` outside ``known``: one line naming them and
+    the known ones."""
+    extra = set(sec) - set(known)
+    if extra:
+        raise ProblemFileError(f"unknown field(s) in [{name}]: {', '.join(sorted(extra))}; "
+                               f"known: {', '.join(sorted(known))}")
+
+
 def section(data: dict, key: str, *, required: bool = False) -> dict:
     sec = data.get(key, {})
     if required and key not in data:
         raise ProblemFileError(f"missing section [{key}]")
     if not isinstance(sec, dict):
         raise ProblemFileError(f"[{key}] must be a table")
-    extra = set(sec) - _SECTION_KEYS.get(key, set(sec))
-    if extra:
-        raise ProblemFileError(f"unknown field(s) in [{key}]: {', '.join(sorted(extra))}; "
-                               f"known: {', '.join(sorted(_SECTION_KEYS[key]))}")
+    check_fields(sec, _SECTION_KEYS.get(key, set(sec)), key)
     return sec
 
 
@@ -348,10 +354,7 @@ def parse_design_modes(sec: object, structure: Structure, x0: object,
         return None
     if not isinstance(sec, dict):
         raise ProblemFileError("[design_model] must be a table, e.g. `modes = 60`")
-    extra = set(sec) - {"modes"}
-    if extra:
-        raise ProblemFileError(f"unknown field(s) in [design_model]: {', '.join(sorted(extra))};"
-                               " known: modes")
+    check_fields(sec, {"modes"}, "design_model")
     r = sec.get("modes")
     if not isinstance(r, int) or isinstance(r, bool):
         raise ProblemFileError(f"`design_model.modes` must be an integer number of modes; "
